@@ -11,3 +11,15 @@ OVERVIEW_TREND = "overview-trend"
 OVERVIEW_TEMPERATURE = "overview-temperature"
 OVERVIEW_TABLE = "overview-table"
 OVERVIEW_EMPTY = "overview-empty"
+
+# --- temperature ---
+
+# --- surface ---
+
+# --- style ---
+
+# --- explorer ---
+
+# --- diagnosis ---
+
+# --- sql ---

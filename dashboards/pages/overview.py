@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dash import Input, Output, dash_table, dcc, html
 
-from dashboards import figures, ids, queries
+from dashboards import ids
+from dashboards.figures import overview as figures
+from dashboards.queries import overview as queries
 
 PATH = "/"
 TITLE = "Fleet overview"

@@ -38,3 +38,27 @@ def pytest_setup_options():
     ):
         options.add_argument(arg)
     return options
+
+
+@pytest.fixture(scope="session")
+def analysed_db(tmp_path_factory):
+    """A small simulated fleet (3 vehicles x 8 trips, heater load concealed), ingested, fitted and diagnosed.
+
+    Every page has something real to show: trips with temperature, surface and
+    style, model predictions, per-sample Parquet, cleaning events and one
+    diagnosis finding (``auxiliary_load``). About 8 s to build.
+    """
+    from pipeline import run
+    from pipeline.diagnose.report import markdown_summary, report_dict, store_report
+    from pipeline.diagnose.run import diagnose
+    from pipeline.models.fit import fit
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    root = tmp_path_factory.mktemp("analysed")
+    sim = simulate_fleet(root / "fleet", SimulationConfig(seed=1, n_vehicles=3, trips_per_vehicle=8, conceal=("auxiliary_load",)))
+    db = root / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    fit(db)
+    d = diagnose(db)
+    store_report(db, d, report_dict(d), markdown_summary(d))
+    return db

@@ -1,4 +1,4 @@
-"""Figures as pure functions from a frame to a plotly figure (units on every axis)."""
+"""Figures of the fleet overview page."""
 
 from __future__ import annotations
 
@@ -6,14 +6,9 @@ import plotly.express as px
 import plotly.graph_objects as go
 import polars as pl
 
+from dashboards.figures.common import TEMPLATE, empty_figure
 
-def empty_figure(message: str) -> go.Figure:
-    fig = go.Figure()
-    fig.add_annotation(text=message, showarrow=False, font={"size": 14}, xref="paper", yref="paper", x=0.5, y=0.5)
-    fig.update_xaxes(visible=False)
-    fig.update_yaxes(visible=False)
-    fig.update_layout(template="plotly_white", height=320)
-    return fig
+__all__ = ["consumption_trend", "consumption_vs_temperature", "empty_figure"]
 
 
 def consumption_trend(trips: pl.DataFrame) -> go.Figure:
@@ -29,7 +24,7 @@ def consumption_trend(trips: pl.DataFrame) -> go.Figure:
         hover_data={"distance_km": ":.1f", "mean_ambient_temp_c": ":.1f"},
         labels={"start_time": "trip start (UTC)", "kwh_per_100km": "consumption [kWh/100 km]", "vehicle_id": "vehicle"},
     )
-    fig.update_layout(template="plotly_white", height=360, margin={"t": 30})
+    fig.update_layout(template=TEMPLATE, height=360, margin={"t": 30})
     return fig
 
 
@@ -46,5 +41,5 @@ def consumption_vs_temperature(trips: pl.DataFrame) -> go.Figure:
         hover_name="trip_key",
         labels={"mean_ambient_temp_c": "mean ambient temperature [°C]", "kwh_per_100km": "consumption [kWh/100 km]", "vehicle_id": "vehicle", "distance_km": "distance [km]"},
     )
-    fig.update_layout(template="plotly_white", height=360, margin={"t": 30})
+    fig.update_layout(template=TEMPLATE, height=360, margin={"t": 30})
     return fig

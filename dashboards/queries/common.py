@@ -1,0 +1,37 @@
+"""Shared query plumbing: SQL files from ``sql/dashboard/`` run read-only with bound parameters.
+
+Each call opens a fresh in-memory DuckDB connection, attaches the published
+database READ_ONLY and closes it again (``pipeline.store.db``), so a
+scheduled ingestion can publish a new state at any moment and the next
+request simply sees it. Parameters are always bound, never formatted in.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import polars as pl
+
+from pipeline import sql_dir
+from pipeline.store.query import run_query
+
+
+@cache
+def sql(name: str) -> str:
+    """The text of ``sql/dashboard/<name>.sql``."""
+    return (sql_dir() / "dashboard" / f"{name}.sql").read_text()
+
+
+def query(db_path: Path, name: str, params: list | None = None, max_rows: int = 200_000) -> pl.DataFrame:
+    """Run ``sql/dashboard/<name>.sql`` read-only with bound ``params``."""
+    return run_query(db_path, sql(name), params=params, max_rows=max_rows)
+
+
+def database_ready(db_path: Path) -> bool:
+    return Path(db_path).exists()
+
+
+def filters(vehicle_id: str | None, start: str | None, end: str | None) -> list:
+    """The (vehicle, start date, end date) triple most page queries take as $1..$3; '' means all."""
+    return [vehicle_id or None, start or None, end or None]
