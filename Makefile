@@ -46,6 +46,11 @@ sample-data: setup
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache artifacts
 
+# Benchmarks print tables (not pass/fail). BENCH_SIZES="1e6 1e7 5e7" for the full scale run.
+BENCH_SIZES ?= 1e6
+bench: setup
+	$(PY) -m benchmarks.bench_pipeline --sizes $(BENCH_SIZES)
+
 bench-fit: setup
 	$(PY) -m benchmarks.bench_fit --samples 1000000
 

@@ -21,10 +21,16 @@ def parse_duration_s(text: str) -> float:
 
 def _cmd_ingest(args) -> int:
     from pipeline import run
+    from pipeline.parallel import ExecutorConfig
     from pipeline.store.db import DatabaseLocked
 
+    try:
+        executor = ExecutorConfig(args.executor, args.workers, args.scheduler)
+    except ValueError as exc:
+        print(f"evpipe ingest: {exc}", file=sys.stderr)
+        return 2
     if args.watch:
-        run.watch(Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs)
+        run.watch(Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs, executor=executor)
         return 0
     try:
         summary = run.ingest(
@@ -34,6 +40,7 @@ def _cmd_ingest(args) -> int:
             lock_timeout_s=args.lock_timeout,
             batch_files=args.batch_files,
             progress=None if not args.no_progress else False,
+            executor=executor,
         )
     except DatabaseLocked as exc:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
@@ -170,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-runs", type=int, default=None, help=argparse.SUPPRESS)
     s.add_argument("--batch-files", type=int, default=200, help="publish after this many changed files (default 200)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    s.add_argument("--executor", choices=["local", "processes", "dask"], default="local", help="where the per-file stages run: local (one process, default), processes (a pool on this machine), dask (a dask.distributed cluster)")
+    s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes for --executor processes, or of the local Dask cluster (default: one per core)")
+    s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a local cluster); workers must see the database folder at the same path")
     s.set_defaults(func=_cmd_ingest)
 
     s = sub.add_parser("sql", help="run a read-only SQL query on the results and print a table", description="Run one read-only SQL query against the database (tables: trips, samples, vehicles, ingestion_runs, ingested_files, cleaning_events, quarantine; see sql/examples/).")

@@ -23,10 +23,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pipeline import parallel
 from pipeline.ingest import native
 from pipeline.ingest.hashing import file_digest
 from pipeline.ingest.native import QuarantineError
 from pipeline.ingest.trips import ProcessedTrip, process_trip, split_trips
+from pipeline.parallel import ExecutorConfig, FileTask
 from pipeline.store import db as store
 from pipeline.store import writes
 from pipeline.store.paths import samples_dir
@@ -54,7 +56,7 @@ class FileResult:
 
     @property
     def rows_stored(self) -> int:
-        return sum(t.samples.height for t in self.trips if t.samples is not None)
+        return sum(t.n_samples for t in self.trips if t.stored)
 
     @property
     def rows_unchanged(self) -> int:
@@ -119,8 +121,8 @@ def _reader(source: str):
     return adapter.discover, read_file, read_vehicles
 
 
-def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], stat, digest) -> FileResult:
-    fr = FileResult(str(path), digest, stat.st_size, stat.st_mtime_ns, "ingested")
+def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task: FileTask) -> FileResult:
+    fr = FileResult(str(path), task.digest, task.size_bytes, task.mtime_ns, "ingested")
     try:
         frame, rejects = read_file(path)
     except QuarantineError as exc:
@@ -132,21 +134,64 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], stat
     fr.rows_in = frame.height + rejects.n_dropped
     # Rows without a trip key cannot belong to any trip: counted on the file.
     keys = set(frame.select("vehicle_id", "trip_id").unique().iter_rows())
-    orphan_rows = sum(n for (v, t, _), n in rejects.dropped.items() if (v, t) not in keys)
-    if orphan_rows:
+    orphans = {k: n for k, n in rejects.dropped.items() if k[:2] not in keys}
+    for (v, t, rule), n in orphans.items():  # the trip kept no row: quarantined under the key it had, with the reader's rule
+        known_key = rule != "bad_row:missing_key"
         fr.quarantine.append(
-            {"vehicle_id": None, "trip_id": None, "rule": "bad_row", "reason": f"{orphan_rows} rows without a usable trip key, timestamp or speed", "n_rows": orphan_rows}
+            {"vehicle_id": v if known_key else None, "trip_id": t if known_key else None, "rule": "bad_row", "reason": f"{n} rows: {rejects.details.get(rule, rule)}", "n_rows": n}
         )
-    fr.rows_rejected += orphan_rows
+    fr.rows_rejected += sum(orphans.values())
     for vehicle_id, trip_id, rows in split_trips(frame):
         pt = process_trip(vehicle_id, trip_id, rows, known.get((vehicle_id, trip_id)), rejects)
         fr.trips.append(pt)
         if pt.status == "rejected":
             fr.rows_rejected += pt.n_rows_in
             fr.quarantine.append({"vehicle_id": vehicle_id, "trip_id": trip_id, "rule": pt.reject_rule, "reason": pt.reject_reason, "n_rows": pt.n_rows_in})
-        elif pt.samples is not None:
-            fr.rows_rejected += pt.n_rows_in - pt.samples.height
+        elif pt.stored:
+            fr.rows_rejected += pt.n_rows_in - pt.n_samples
             known[(vehicle_id, trip_id)] = pt.content_hash
+    return fr
+
+
+def process_file_task(task: FileTask, source: str, known: dict[tuple[str, str], str], samples_folder: Path) -> FileResult:
+    """The per-file stages, as run by any executor: read, process every trip, write its samples Parquet.
+
+    The samples frames are released once written, so a result is small
+    (summaries and events) and can travel back from a worker process.
+    ``known`` is the stored trips' content hashes; an executor other than
+    ``local`` works on a snapshot of it, reconciled by ``_reconcile``.
+    """
+    _, read_file, _ = _reader(source)
+    fr = _process_file(Path(task.path), read_file, known, task)
+    for t in fr.trips:
+        if t.samples is not None:
+            t.summary["samples_file"] = writes.write_trip_samples(samples_folder, t)
+            t.samples = None
+    return fr
+
+
+def _reconcile(fr: FileResult, known: dict[tuple[str, str], str], task: FileTask, source: str, samples_folder: Path) -> FileResult:
+    """Give a result processed against a snapshot of ``known`` the statuses a file-by-file run gives.
+
+    A trip an earlier file of this run already stored with the same content is
+    unchanged (its Parquet file is content-addressed, so the one written is
+    the same file); one stored with other content is replaced. The rare file
+    whose worker skipped a trip an earlier file of this run changed is
+    processed again here, against the current ``known``.
+    """
+    if any(t.status == "unchanged" and known.get((t.vehicle_id, t.trip_id)) != t.content_hash for t in fr.trips):
+        return process_file_task(task, source, known, samples_folder)
+    for t in fr.trips:
+        if not t.stored:
+            continue
+        key = (t.vehicle_id, t.trip_id)
+        prev = known.get(key)
+        if prev == t.content_hash:
+            fr.rows_rejected -= t.n_rows_in - t.n_samples
+            t.status, t.summary, t.events, t.n_samples = "unchanged", None, [], 0
+            continue
+        t.status = "replaced" if prev is not None else "new"
+        known[key] = t.content_hash
     return fr
 
 
@@ -193,8 +238,12 @@ def ingest(
     batch_samples: int = 2_000_000,
     progress: bool | None = None,
     on_batch: Callable[[int], None] | None = None,
+    executor: ExecutorConfig = ExecutorConfig(),  # noqa: B008 - frozen, safe as default
 ) -> RunSummary:
     """Ingest every new or changed file under ``source_dir`` into ``db_path``.
+
+    ``executor`` says where the per-file stages run (``pipeline.parallel``);
+    every executor gives the same database.
 
     Raises ``store.DatabaseLocked`` when another writer holds the database and
     ``FileNotFoundError`` when ``source_dir`` does not exist.
@@ -202,7 +251,7 @@ def ingest(
     source_dir, db_path = Path(source_dir), Path(db_path)
     if not source_dir.exists():
         raise FileNotFoundError(f"{source_dir}: no such file or directory")
-    discover, read_file, read_vehicles = _reader(source)
+    discover, _, read_vehicles = _reader(source)
     progress = sys.stderr.isatty() if progress is None else progress
     with store.writer_lock(db_path, lock_timeout_s):
         store.cleanup_stale_temporaries(db_path)
@@ -245,7 +294,8 @@ def ingest(
             if on_batch:
                 on_batch(batch_n)
 
-        pending_samples = 0
+        samples_folder = samples_dir(db_path)
+        tasks: list[FileTask] = []
         for path in files:
             stat = path.stat()
             prev = state.files.get(str(path))
@@ -259,20 +309,22 @@ def ingest(
                 touched.append((str(path), stat.st_size, stat.st_mtime_ns, digest))
                 bar.step(path.name)
                 continue
-            fr = _process_file(path, read_file, state.trips, stat, digest)
+            tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
+
+        pending_samples = 0
+        snapshot = dict(state.trips) if executor.kind != "local" else state.trips
+        for task, fr in zip(tasks, parallel.ordered_map(process_file_task, tasks, executor, source, snapshot, samples_folder), strict=True):
+            if executor.kind != "local":
+                fr = _reconcile(fr, state.trips, task, source, samples_folder)
             summary.add(fr)
             if fr.status == "quarantined":
-                log.warning("%s", f"{path}: quarantined: {fr.message}")
+                log.warning("%s", f"{task.path}: quarantined: {fr.message}")
             for q in fr.quarantine:
                 if q["trip_id"] is not None:
-                    log.warning("%s", f"{path}: trip {q['vehicle_id']}/{q['trip_id']}: {q['rule']}: {q['reason']}")
-            samples_folder = samples_dir(db_path)
-            for t in fr.trips:
-                if t.samples is not None:
-                    t.summary["samples_file"] = writes.write_trip_samples(samples_folder, t)
+                    log.warning("%s", f"{task.path}: trip {q['vehicle_id']}/{q['trip_id']}: {q['rule']}: {q['reason']}")
             batch.append(fr)
             pending_samples += fr.rows_stored
-            bar.step(path.name)
+            bar.step(Path(task.path).name)
             if len(batch) >= batch_files or pending_samples >= batch_samples:
                 flush(final=False)
                 pending_samples = 0
@@ -280,13 +332,22 @@ def ingest(
     return summary
 
 
-def watch(source_dir: Path, db_path: Path, every_s: float, source: str = "native", lock_timeout_s: float = 0.0, max_runs: int | None = None, report=print) -> None:
+def watch(
+    source_dir: Path,
+    db_path: Path,
+    every_s: float,
+    source: str = "native",
+    lock_timeout_s: float = 0.0,
+    max_runs: int | None = None,
+    report=print,
+    executor: ExecutorConfig = ExecutorConfig(),  # noqa: B008 - frozen, safe as default
+) -> None:
     """Run ``ingest`` every ``every_s`` seconds until interrupted (for hosts without cron or systemd)."""
     n = 0
     while max_runs is None or n < max_runs:
         t0 = time.monotonic()
         try:
-            s = ingest(source_dir, db_path, source=source, lock_timeout_s=lock_timeout_s, progress=False)
+            s = ingest(source_dir, db_path, source=source, lock_timeout_s=lock_timeout_s, progress=False, executor=executor)
             report(format_summary(s, db_path))
         except store.DatabaseLocked as exc:
             report(f"skipped this round: {exc}")

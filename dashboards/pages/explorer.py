@@ -1,16 +1,208 @@
-"""Trip explorer (placeholder until the page lands)."""
+"""Trip explorer: one trip's route, aligned time series, cleaning events and model energies.
+
+A trip is picked with the vehicle and (searchable) trip dropdowns, or linked
+to from another page as ``/trips?trip=<vehicle_id>/<trip_id>``. Callbacks are
+one line each; the plain functions below do the work and are tested without
+a browser.
+"""
 
 from __future__ import annotations
 
-from dash import html
+from dash import Input, Output, ctx, dash_table, dcc, html
+
+from dashboards import ids
+from dashboards.figures import explorer as figures
+from dashboards.queries import explorer as queries
 
 PATH = "/trips"
 TITLE = "Trip explorer"
 
+NO_DATABASE = "No data yet: run `evpipe ingest SOURCE --db PATH` first."
+NO_TRIPS = "The database has no trips yet: run `evpipe ingest SOURCE --db PATH`."
+
+SUMMARY_COLUMNS = [{"id": "quantity", "name": "quantity"}, {"id": "value", "name": "value"}]
+MODEL_COLUMNS = [
+    ("model", "model"),
+    ("energy_kwh_predicted", "predicted [kWh]"),
+    ("energy_kwh_measured", "measured [kWh]"),
+    ("energy_error_kwh", "error [kWh]"),
+    ("energy_error_pct", "error [%]"),
+    ("power_rmse_w", "power RMSE [W]"),
+    ("heldout", "held out"),
+]
+EVENT_COLUMNS = [("rule", "rule"), ("action", "action"), ("n_samples", "samples"), ("detail", "detail")]
+TABLE_STYLE = {"style_table": {"overflowX": "auto"}, "style_cell": {"textAlign": "left", "fontFamily": "system-ui, sans-serif", "fontSize": "13px", "padding": "2px 8px"}}
+
 
 def layout(db_path):
-    return html.Div([html.H2(TITLE), html.P("This page is being built.")])
+    vehicles = queries.vehicles(db_path) if queries.database_ready(db_path) else None
+    options = [] if vehicles is None else [{"label": f"{v} ({m or 'model unknown'}, {n} trips)", "value": v} for v, m, n in vehicles.rows()]
+    first = options[0]["value"] if options else None
+    return html.Div(
+        [
+            html.H2(TITLE),
+            html.Div(
+                [
+                    html.Label("Vehicle", htmlFor=ids.EXPLORER_VEHICLE),
+                    dcc.Dropdown(id=ids.EXPLORER_VEHICLE, options=options, value=first, clearable=False, style={"width": "300px"}),
+                    html.Label("Trip", htmlFor=ids.EXPLORER_TRIP),
+                    dcc.Dropdown(id=ids.EXPLORER_TRIP, options=[], value=None, clearable=False, searchable=True, placeholder="type to search trips", style={"width": "380px"}),
+                    html.Label("Route colour", htmlFor=ids.EXPLORER_COLOUR),
+                    dcc.Dropdown(
+                        id=ids.EXPLORER_COLOUR, options=[{"label": v, "value": k} for k, v in figures.COLOUR_OPTIONS.items()], value="grade", clearable=False, style={"width": "300px"},
+                    ),
+                ],
+                style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},
+            ),
+            html.P(id=ids.EXPLORER_STATUS, style={"color": "#555", "margin": "8px 0"}),
+            html.Div(
+                [
+                    html.Div(dash_table.DataTable(id=ids.EXPLORER_SUMMARY, columns=SUMMARY_COLUMNS, **TABLE_STYLE), style={"flex": "0 0 360px"}),
+                    html.Div(dcc.Graph(id=ids.EXPLORER_MAP, config={"displaylogo": False}), style={"flex": "1 1 500px", "minWidth": "400px"}),
+                ],
+                style={"display": "flex", "gap": "16px", "alignItems": "flex-start", "flexWrap": "wrap"},
+            ),
+            html.H3("Energy: measured vs predicted", style={"marginBottom": "4px"}),
+            dash_table.DataTable(id=ids.EXPLORER_MODELS, columns=[{"id": c, "name": n} for c, n in MODEL_COLUMNS], **TABLE_STYLE),
+            dcc.Graph(id=ids.EXPLORER_SERIES, config={"displaylogo": False}),
+            html.H3("Cleaning events of this trip", style={"marginBottom": "4px"}),
+            dash_table.DataTable(id=ids.EXPLORER_EVENTS, columns=[{"id": c, "name": n} for c, n in EVENT_COLUMNS], **TABLE_STYLE),
+        ]
+    )
+
+
+def _trip_label(row: dict) -> str:
+    start = row["start_time"].strftime("%Y-%m-%d %H:%M") if row["start_time"] else "start unknown"
+    distance = f"{row['distance_km']:.1f} km" if row["distance_km"] is not None else "distance unknown"
+    extra = "" if row["has_battery_data"] else " · no battery data"
+    return f"{row['trip_id']} · {start} UTC · {distance}{extra}"
+
+
+def trip_selection(db_path, search: str | None, vehicle_id: str | None, triggered: str | None) -> tuple:
+    """(vehicle, trip options, trip) for a URL query and a vehicle choice.
+
+    The URL's ``?trip=vehicle/trip`` wins on page load and when the URL
+    changes (a linked trip that does not exist stays selected, so the page
+    says so); picking a vehicle lists its trips and selects its first one.
+    """
+    if not queries.database_ready(db_path):
+        return vehicle_id, [], None
+    linked = queries.trip_from_search(search) if triggered != ids.EXPLORER_VEHICLE else None
+    if linked:
+        linked_vehicle = queries.parse_trip_key(linked)[0]
+        trips = queries.trips_of_vehicle(db_path, linked_vehicle)
+        if trips.height:
+            return linked_vehicle, _options(trips), linked
+    if not vehicle_id:
+        return vehicle_id, [], linked
+    options = _options(queries.trips_of_vehicle(db_path, vehicle_id))
+    return vehicle_id, options, linked or (options[0]["value"] if options else None)
+
+
+def _options(trips) -> list[dict]:
+    return [{"label": _trip_label(r), "value": r["trip_key"]} for r in trips.iter_rows(named=True)]
+
+
+def _fmt(x, spec: str, unit: str = "") -> str:
+    if x is None:
+        return "—"
+    return f"{format(float(x), spec)}{' ' + unit if unit else ''}"
+
+
+def summary_rows(s: dict) -> list[dict]:
+    """The trip summary as (quantity, value) rows; units in the quantity."""
+    soc = "—" if s["soc_start_pct"] is None else f"{s['soc_start_pct']:.1f} -> {_fmt(s['soc_end_pct'], '.1f')}"
+    rows = [
+        ("trip", s["trip_key"]),
+        ("vehicle", f"{s['vehicle_id']} ({s['model'] or 'model unknown'})"),
+        ("start (UTC)", s["start_time"].strftime("%Y-%m-%d %H:%M:%S") if s["start_time"] else "—"),
+        ("duration [min]", _fmt(None if s["duration_s"] is None else s["duration_s"] / 60, ".1f")),
+        ("samples", f"{s['n_samples']:,} at {_fmt(s['sample_rate_hz'], '.3g')} Hz, {s['n_segments']} segment(s)"),
+        ("distance [km]", _fmt(s["distance_km"], ".2f")),
+        ("energy measured [kWh]", _fmt(s["energy_kwh_measured"], ".3f") if s["has_battery_data"] else "no battery data"),
+        ("consumption [kWh/100 km]", _fmt(s["kwh_per_100km"], ".1f")),
+        ("mean ambient temperature [°C]", _fmt(s["mean_ambient_temp_c"], ".1f")),
+        ("mean / max speed [km/h]", f"{_fmt(s['mean_speed_kmh'], '.1f')} / {_fmt(s['max_speed_kmh'], '.1f')}"),
+        ("climb / descent [m]", f"{_fmt(s['elevation_gain_m'], '.0f')} / {_fmt(s['elevation_loss_m'], '.0f')}"),
+        ("SOC start -> end [%]", soc),
+        ("drive mode (most used)", s["drive_mode"] or "—"),
+        ("PKE [m/s²]", _fmt(s["pke_mps2"], ".3f")),
+        ("RMS acceleration [m/s²]", _fmt(s["rms_accel_mps2"], ".3f")),
+        ("hard acceleration / braking [% of time]", f"{_fmt(s['hard_accel_share_pct'], '.1f')} / {_fmt(s['hard_brake_share_pct'], '.1f')}"),
+        ("idle [% of time]", _fmt(s["idle_share_pct"], ".1f")),
+        ("cleaning rules applied", str(s["n_cleaning_rules"])),
+    ]
+    return [{"quantity": q, "value": v} for q, v in rows]
+
+
+def model_rows(models) -> list[dict]:
+    out = []
+    for r in models.iter_rows(named=True):
+        out.append({
+            "model": r["model"],
+            "energy_kwh_predicted": _fmt(r["energy_kwh_predicted"], ".3f"),
+            "energy_kwh_measured": _fmt(r["energy_kwh_measured"], ".3f"),
+            "energy_error_kwh": _fmt(r["energy_error_kwh"], "+.3f"),
+            "energy_error_pct": _fmt(r["energy_error_pct"], "+.1f"),
+            "power_rmse_w": _fmt(r["power_rmse_w"], ".0f"),
+            "heldout": "yes" if r["heldout"] else "no",
+        })
+    return out
+
+
+def _empty(message: str) -> tuple:
+    fig = figures.empty_figure(message)
+    return message, [{"quantity": "trip", "value": "—"}], [], fig, fig, []
+
+
+def explorer_outputs(db_path, trip_key: str | None, colour_by: str = "grade") -> tuple:
+    """(status, summary rows, model rows, route figure, time-series figure, event rows) for one trip."""
+    if not queries.database_ready(db_path):
+        return _empty(NO_DATABASE)
+    if not trip_key:
+        return _empty(NO_TRIPS if queries.vehicles(db_path).height == 0 else "Pick a vehicle and a trip above.")
+    if queries.parse_trip_key(trip_key) is None:
+        return _empty(f"{trip_key!r} is not a trip: links look like /trips?trip=VEHICLE/TRIP.")
+    data = queries.trip_data(db_path, trip_key)
+    if data.summary is None:
+        return _empty(f"Trip {trip_key} is not in the database (replaced or never ingested).")
+    s = data.summary
+    status = f"{trip_key}: {s['n_samples']:,} samples"
+    if data.samples.height > figures.MAX_POINTS:
+        status += f"; plotted decimated to at most {figures.MAX_POINTS:,} points per trace, peaks kept"
+    if data.models.height == 0:
+        status += "; no model predictions yet (run `evpipe fit`)"
+    events = data.events.select([c for c, _ in EVENT_COLUMNS]).to_dicts() if data.events.height else []
+    return (
+        status,
+        summary_rows(s),
+        model_rows(data.models),
+        figures.route_map(data.samples, trip_key, colour_by or "grade"),
+        figures.time_series(data.samples, data.events, trip_key, bool(s["has_battery_data"])),
+        events,
+    )
 
 
 def register_callbacks(app, db_path):
-    return None
+    @app.callback(
+        Output(ids.EXPLORER_VEHICLE, "value"),
+        Output(ids.EXPLORER_TRIP, "options"),
+        Output(ids.EXPLORER_TRIP, "value"),
+        Input(ids.URL, "search"),
+        Input(ids.EXPLORER_VEHICLE, "value"),
+    )
+    def _select(search, vehicle_id):
+        return trip_selection(db_path, search, vehicle_id, ctx.triggered_id)
+
+    @app.callback(
+        Output(ids.EXPLORER_STATUS, "children"),
+        Output(ids.EXPLORER_SUMMARY, "data"),
+        Output(ids.EXPLORER_MODELS, "data"),
+        Output(ids.EXPLORER_MAP, "figure"),
+        Output(ids.EXPLORER_SERIES, "figure"),
+        Output(ids.EXPLORER_EVENTS, "data"),
+        Input(ids.EXPLORER_TRIP, "value"),
+        Input(ids.EXPLORER_COLOUR, "value"),
+    )
+    def _update(trip_key, colour_by):
+        return explorer_outputs(db_path, trip_key, colour_by)

@@ -1,15 +1,20 @@
-"""Fleet overview: trips, distance, energy, kWh/100 km, trend over time, per vehicle."""
+"""Fleet overview: trips, distance, energy, kWh/100 km, weekly trend, per vehicle; filters for vehicle, dates and style class."""
 
 from __future__ import annotations
 
+import polars as pl
 from dash import Input, Output, dash_table, dcc, html
 
 from dashboards import ids
+from dashboards.analysis import STYLE_CLASS_LABELS, STYLE_CLASSES
 from dashboards.figures import overview as figures
 from dashboards.queries import overview as queries
 
 PATH = "/"
 TITLE = "Fleet overview"
+
+NO_DATABASE = "No data yet: run `evpipe ingest SOURCE --db PATH` first."
+NO_MATCH = "No trips match these filters."
 
 TABLE_COLUMNS = [
     ("trip_key", "trip"),
@@ -20,29 +25,80 @@ TABLE_COLUMNS = [
     ("mean_ambient_temp_c", "temperature [°C]"),
     ("mean_speed_kmh", "mean speed [km/h]"),
     ("elevation_gain_m", "climb [m]"),
+    ("pke_mps2", "PKE [m/s²]"),
 ]
+ROUNDED = (
+    "distance_km",
+    "energy_kwh_measured",
+    "kwh_per_100km",
+    "mean_ambient_temp_c",
+    "mean_speed_kmh",
+    "elevation_gain_m",
+    "pke_mps2",
+)
+
+
+def vehicle_options(db_path) -> list[dict]:
+    """Options of a vehicle filter: '' for all, then each vehicle with its model and trip count."""
+    options = [{"label": "all vehicles", "value": ""}]
+    if queries.database_ready(db_path):
+        options += [
+            {"label": f"{v} ({m or 'model unknown'}, {n} trips)", "value": v}
+            for v, m, n in queries.vehicles(db_path).rows()
+        ]
+    return options
+
+
+def style_options() -> list[dict]:
+    """Options of the style-class filter (classes from dashboards.analysis: fleet PKE terciles)."""
+    return [{"label": "any driving style", "value": ""}] + [
+        {"label": STYLE_CLASS_LABELS[c], "value": c} for c in STYLE_CLASSES
+    ]
+
+
+def filter_bar(db_path, vehicle_id: str, dates_id: str, extra: list | None = None):
+    """The vehicle and date filters every analysis page starts with (plus page-specific controls)."""
+    return html.Div(
+        [
+            html.Label("Vehicle", htmlFor=vehicle_id),
+            dcc.Dropdown(
+                id=vehicle_id,
+                options=vehicle_options(db_path),
+                value="",
+                clearable=False,
+                style={"width": "320px"},
+            ),
+            html.Label("Trip start between"),
+            dcc.DatePickerRange(id=dates_id, display_format="YYYY-MM-DD"),
+            *(extra or []),
+        ],
+        style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},
+    )
 
 
 def layout(db_path):
-    vehicles = queries.vehicles(db_path) if queries.database_ready(db_path) else None
-    options = [{"label": "all vehicles", "value": ""}]
-    if vehicles is not None:
-        options += [{"label": f"{v} ({m or 'model unknown'}, {n} trips)", "value": v} for v, m, n in vehicles.rows()]
+    style_filter = [
+        html.Label("Driving style", htmlFor=ids.OVERVIEW_STYLE),
+        dcc.Dropdown(
+            id=ids.OVERVIEW_STYLE,
+            options=style_options(),
+            value="",
+            clearable=False,
+            style={"width": "280px"},
+        ),
+    ]
     return html.Div(
         [
             html.H2(TITLE),
+            filter_bar(db_path, ids.OVERVIEW_VEHICLE, ids.OVERVIEW_DATES, style_filter),
             html.Div(
-                [
-                    html.Label("Vehicle", htmlFor=ids.OVERVIEW_VEHICLE),
-                    dcc.Dropdown(id=ids.OVERVIEW_VEHICLE, options=options, value="", clearable=False, style={"width": "320px"}),
-                    html.Label("Trip start between"),
-                    dcc.DatePickerRange(id=ids.OVERVIEW_DATES, display_format="YYYY-MM-DD"),
-                ],
-                style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},
+                id=ids.OVERVIEW_KPIS,
+                className="kpis",
+                style={"display": "flex", "gap": "24px", "margin": "16px 0"},
             ),
-            html.Div(id=ids.OVERVIEW_KPIS, className="kpis", style={"display": "flex", "gap": "24px", "margin": "16px 0"}),
             dcc.Graph(id=ids.OVERVIEW_TREND),
-            dcc.Graph(id=ids.OVERVIEW_TEMPERATURE),
+            dcc.Graph(id=ids.OVERVIEW_VEHICLES),
+            html.P(id=ids.OVERVIEW_TABLE_NOTE, style={"color": "#555"}),
             dash_table.DataTable(
                 id=ids.OVERVIEW_TABLE,
                 columns=[{"id": c, "name": n} for c, n in TABLE_COLUMNS],
@@ -55,7 +111,12 @@ def layout(db_path):
 
 
 def _kpi(label: str, value: str):
-    return html.Div([html.Div(label, style={"fontSize": "12px", "color": "#555"}), html.Div(value, style={"fontSize": "22px"})])
+    return html.Div(
+        [
+            html.Div(label, style={"fontSize": "12px", "color": "#555"}),
+            html.Div(value, style={"fontSize": "22px"}),
+        ]
+    )
 
 
 def kpi_cards(k: dict):
@@ -71,24 +132,55 @@ def kpi_cards(k: dict):
     ]
 
 
-def overview_outputs(db_path, vehicle_id, start, end):
-    """Everything the page shows for one filter state (unit-testable without a browser)."""
-    if not queries.database_ready(db_path):
-        msg = "No data yet: run `evpipe ingest SOURCE --db PATH` first."
-        return [html.P(msg)], figures.empty_figure(msg), figures.empty_figure(msg), []
-    trips = queries.trips(db_path, vehicle_id, start, end)
-    if trips.height == 0:
-        msg = "No trips match these filters."
-        return kpi_cards(queries.fleet_kpis(db_path, vehicle_id, start, end)), figures.empty_figure(msg), figures.empty_figure(msg), []
+def trip_table(trips: pl.DataFrame) -> list[dict]:
     table = trips.select([c for c, _ in TABLE_COLUMNS]).with_columns(
-        [trips[c].round(2) for c in ("distance_km", "energy_kwh_measured", "kwh_per_100km", "mean_ambient_temp_c", "mean_speed_kmh", "elevation_gain_m")]
+        pl.col(ROUNDED).round(2), pl.col("start_time").dt.strftime("%Y-%m-%d %H:%M")
     )
-    table = table.with_columns(table["start_time"].dt.strftime("%Y-%m-%d %H:%M"))
+    return table.to_dicts()
+
+
+def overview_outputs(db_path, vehicle_id, start, end, style_class=""):
+    """KPIs, trend figure, per-vehicle figure, trip-table rows and its note for one filter state.
+
+    Everything is aggregated in DuckDB (weekly per vehicle, per vehicle, the
+    latest ``TRIP_TABLE_ROWS`` trips), so a year of a 100-vehicle fleet never
+    travels to the browser trip by trip.
+    """
+    if not queries.database_ready(db_path):
+        return (
+            [html.P(NO_DATABASE)],
+            figures.empty_figure(NO_DATABASE),
+            figures.empty_figure(NO_DATABASE),
+            NO_DATABASE,
+            [],
+        )
+    with queries.session(db_path) as con:
+        thresholds = queries.style_thresholds(con)
+        params = queries.page_filters(vehicle_id, start, end, thresholds, style_class)
+        kpis = queries.fleet_kpis(con, params)
+        if kpis["n_trips"] == 0:
+            return (
+                kpi_cards(kpis),
+                figures.empty_figure(NO_MATCH),
+                figures.empty_figure(NO_MATCH),
+                NO_MATCH,
+                [],
+            )
+        weekly = queries.trend(con, params)
+        per_vehicle = queries.vehicle_summary(con, params)
+        trips = queries.trips(con, params)
+    n = kpis["n_trips"]
+    note = (
+        f"{n} trips, newest first"
+        if n <= trips.height
+        else f"the latest {trips.height} of {n:,} trips (the figures above use all of them)"
+    )
     return (
-        kpi_cards(queries.fleet_kpis(db_path, vehicle_id, start, end)),
-        figures.consumption_trend(trips),
-        figures.consumption_vs_temperature(trips),
-        table.to_dicts(),
+        kpi_cards(kpis),
+        figures.consumption_trend(weekly),
+        figures.vehicle_consumption(per_vehicle),
+        note,
+        trip_table(trips),
     )
 
 
@@ -96,11 +188,13 @@ def register_callbacks(app, db_path):
     @app.callback(
         Output(ids.OVERVIEW_KPIS, "children"),
         Output(ids.OVERVIEW_TREND, "figure"),
-        Output(ids.OVERVIEW_TEMPERATURE, "figure"),
+        Output(ids.OVERVIEW_VEHICLES, "figure"),
+        Output(ids.OVERVIEW_TABLE_NOTE, "children"),
         Output(ids.OVERVIEW_TABLE, "data"),
         Input(ids.OVERVIEW_VEHICLE, "value"),
         Input(ids.OVERVIEW_DATES, "start_date"),
         Input(ids.OVERVIEW_DATES, "end_date"),
+        Input(ids.OVERVIEW_STYLE, "value"),
     )
-    def _update(vehicle_id, start, end):
-        return overview_outputs(db_path, vehicle_id, start, end)
+    def _update(vehicle_id, start, end, style_class):
+        return overview_outputs(db_path, vehicle_id, start, end, style_class)

@@ -1,16 +1,126 @@
-"""Consumption vs road surface (placeholder until the page lands)."""
+"""Consumption vs road surface and road condition: raw distributions and effects normalised for speed, climb and temperature."""
 
 from __future__ import annotations
 
-from dash import html
+from dash import Input, Output, dcc, html
+
+from dashboards import ids
+from dashboards.analysis import surface_effects
+from dashboards.figures import surface as figures
+from dashboards.pages.overview import NO_DATABASE, filter_bar
+from dashboards.queries import overview as base
+from dashboards.queries import surface as queries
+from pipeline.schema import ROAD_CONDITIONS, ROAD_SURFACES
 
 PATH = "/surface"
 TITLE = "Consumption vs road surface"
 
+GROUPING_OPTIONS = [
+    {"label": "distribution by road surface", "value": "surface"},
+    {"label": "distribution by road condition", "value": "condition"},
+]
+
+METHOD = (
+    "Normalised: ordinary least squares of each trip's kWh/100 km on the shares of its distance driven on each surface "
+    "(no intercept: the shares add up to one, so each surface's coefficient is the consumption of a trip driven entirely on it) "
+    "and on wet, snowy and icy roads (dry is the reference), plus mean speed and its square, climb per km, PKE and a spline of "
+    "ambient temperature, all centred on the selection's means. Raw: the same regression on the shares alone. The gap between "
+    "the two is the part of a surface's apparent cost that belongs to how and where it is driven (motorways are fast, cobbles "
+    "are in town, snow falls in the cold). Error bars: 95 % confidence intervals, heteroskedasticity-robust (HC1)."
+)
+
 
 def layout(db_path):
-    return html.Div([html.H2(TITLE), html.P("This page is being built.")])
+    controls = [
+        dcc.RadioItems(
+            id=ids.SURFACE_GROUPING, options=GROUPING_OPTIONS, value="surface", inline=True
+        )
+    ]
+    return html.Div(
+        [
+            html.H2(TITLE),
+            filter_bar(db_path, ids.SURFACE_VEHICLE, ids.SURFACE_DATES, controls),
+            dcc.Graph(id=ids.SURFACE_DISTRIBUTION),
+            html.Div(
+                [
+                    dcc.Graph(id=ids.SURFACE_EFFECTS, style={"flex": "1"}),
+                    dcc.Graph(id=ids.SURFACE_CONDITIONS, style={"flex": "1"}),
+                ],
+                style={"display": "flex", "flexWrap": "wrap"},
+            ),
+            html.Div(id=ids.SURFACE_SUMMARY),
+            html.P(METHOD, style={"color": "#555", "fontSize": "13px", "maxWidth": "960px"}),
+        ]
+    )
+
+
+def effects_summary(effects) -> str:
+    if effects is None:
+        return (
+            "Too few trips with battery data and logged surface shares to estimate surface effects."
+        )
+    by = {e.name: e for e in effects.surfaces}
+    ref = by.get("highway") or by.get("city_smooth")
+    if not effects.adjusted or ref is None:
+        return effects.note
+    parts = [
+        f"{e.name} {e.adjusted_kwh_per_100km - ref.adjusted_kwh_per_100km:+.1f}"
+        for e in effects.surfaces
+        if e is not ref
+    ]
+    return (
+        f"Normalised, relative to {ref.name} ({ref.adjusted_kwh_per_100km:.1f} kWh/100 km): "
+        + ", ".join(parts)
+        + " kWh/100 km."
+    )
+
+
+def surface_outputs(db_path, vehicle_id, start, end, grouping="surface"):
+    """Distribution figure, surface-effects figure, condition-effects figure and a summary line for one filter state."""
+    if not base.database_ready(db_path):
+        return (
+            figures.empty_figure(NO_DATABASE),
+            figures.empty_figure(NO_DATABASE),
+            figures.empty_figure(NO_DATABASE),
+            NO_DATABASE,
+        )
+    if grouping not in ("surface", "condition"):
+        raise ValueError(f"unknown grouping {grouping!r}")
+    params = base.page_filters(vehicle_id, start, end)
+    with base.session(db_path) as con:
+        quantiles = queries.distribution(con, params)
+        trips = queries.trips(con, params)
+    if trips.height == 0:
+        msg = "No trips with battery data and logged road surface shares match these filters."
+        return figures.empty_figure(msg), figures.empty_figure(msg), figures.empty_figure(msg), msg
+    effects = surface_effects(
+        trips["kwh_per_100km"].to_numpy(),
+        trips.select(f"share_{s}_pct" for s in ROAD_SURFACES).to_numpy(),
+        trips.select(f"share_{c}_pct" for c in ROAD_CONDITIONS).to_numpy(),
+        trips["mean_speed_kmh"].to_numpy(),
+        trips["climb_m_per_km"].to_numpy(),
+        trips["mean_ambient_temp_c"].cast(float).fill_null(float("nan")).to_numpy(),
+        trips["distance_km"].to_numpy(),
+        trips["pke_mps2"].to_numpy(),
+    )
+    return (
+        figures.distribution(quantiles, grouping),
+        figures.effects_figure(effects, "surface"),
+        figures.effects_figure(effects, "condition"),
+        effects_summary(effects),
+    )
 
 
 def register_callbacks(app, db_path):
-    return None
+    @app.callback(
+        Output(ids.SURFACE_DISTRIBUTION, "figure"),
+        Output(ids.SURFACE_EFFECTS, "figure"),
+        Output(ids.SURFACE_CONDITIONS, "figure"),
+        Output(ids.SURFACE_SUMMARY, "children"),
+        Input(ids.SURFACE_VEHICLE, "value"),
+        Input(ids.SURFACE_DATES, "start_date"),
+        Input(ids.SURFACE_DATES, "end_date"),
+        Input(ids.SURFACE_GROUPING, "value"),
+    )
+    def _update(vehicle_id, start, end, grouping):
+        return surface_outputs(db_path, vehicle_id, start, end, grouping)

@@ -4,11 +4,23 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import os
+import shutil
 from pathlib import Path
 
 import polars as pl
 
 from pipeline.store import db as store
+from pipeline.store.paths import diagnosed_dir
+
+DIAGNOSED_COLUMNS = {
+    "vehicle_id": pl.String(),
+    "trip_id": pl.String(),
+    "sample_index": pl.Int32(),
+    "power_diagnosed_w": pl.Float64(),  # baseline + accepted findings [W], + = out of the pack
+    "fit_id": pl.Int64(),  # the fit whose baseline parameters the diagnosis started from
+    "diagnosed_at": pl.Datetime("us", "UTC"),  # = diagnosis_runs.diagnosed_at of the run that wrote it
+}
 
 
 def report_dict(d) -> dict:
@@ -62,6 +74,15 @@ def markdown_summary(d) -> str:
 
 
 def store_report(db_path: Path, d, report: dict, summary: str) -> None:
+    """Replace the diagnosis tables with ``d``; its per-sample power goes to Parquet beside the database.
+
+    The Parquet files (``<db>.predictions/diagnosed/run_<stamp>/``, view
+    ``sample_diagnosed``) are written, each under a temporary name and then
+    renamed, before the database that names their run is published; older
+    runs' files are removed after it. A reader therefore sees either the old
+    diagnosis or the new one, never a mix.
+    """
+    diagnosed_at = dt.datetime.now(dt.UTC)
     rows = [
         {
             "rank": f.rank, "effect": f.effect, "explanation": f.explanation, "parameters_json": json.dumps(f.parameters),
@@ -72,7 +93,11 @@ def store_report(db_path: Path, d, report: dict, summary: str) -> None:
         }
         for f in d.findings
     ]
+    run_folder = diagnosed_dir(db_path) / f"run_{diagnosed_at:%Y%m%dT%H%M%S%fZ}"
     with store.writer_lock(db_path), store.publish(db_path) as con:
+        if d.sample_power is not None:
+            fit_id = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0]
+            _write_sample_power(run_folder, d.sample_power, fit_id, diagnosed_at)
         con.execute("delete from diagnosis_findings")
         con.execute("delete from diagnosis_locations")
         con.execute("delete from trip_predictions where model = 'diagnosed'")
@@ -86,4 +111,21 @@ def store_report(db_path: Path, d, report: dict, summary: str) -> None:
         con.register("_p", diag.to_arrow())
         con.execute("insert into trip_predictions (vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout) select vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout from _p")
         con.unregister("_p")
-        con.execute("insert into diagnosis_runs values (?, ?, ?, ?, ?, ?)", [dt.datetime.now(dt.UTC), d.dataset, d.n_trips, len(d.findings), json.dumps(report), summary])
+        con.execute("insert into diagnosis_runs values (?, ?, ?, ?, ?, ?)", [diagnosed_at, d.dataset, d.n_trips, len(d.findings), json.dumps(report), summary])
+    for old in diagnosed_dir(db_path).glob("run_*"):
+        if old.name != run_folder.name:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _write_sample_power(folder: Path, frame: pl.DataFrame, fit_id: int | None, diagnosed_at: dt.datetime) -> None:
+    """One Parquet file per vehicle, each written to a temporary name and renamed (as ``evpipe fit`` does)."""
+    from pipeline.store.sample_files import _safe
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = frame.with_columns(fit_id=pl.lit(fit_id, dtype=pl.Int64), diagnosed_at=pl.lit(diagnosed_at, dtype=pl.Datetime("us", "UTC")))
+    out = out.select([pl.col(c).cast(t) for c, t in DIAGNOSED_COLUMNS.items()])
+    for (vehicle_id,), part in out.partition_by("vehicle_id", as_dict=True).items():
+        path = folder / f"{_safe(str(vehicle_id))}.parquet"
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        part.write_parquet(tmp, compression="zstd", statistics=True)
+        os.replace(tmp, path)

@@ -71,6 +71,7 @@ class Diagnosis:
     locations: pl.DataFrame
     trip_rows: list[dict]
     unexplained: dict | None = None
+    sample_power: pl.DataFrame | None = None  # vehicle_id, trip_id, sample_index, power_diagnosed_w [W]
 
 
 def _load(db_path: Path):
@@ -455,12 +456,24 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "diagnosed", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_d, "heldout": True})
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "baseline", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_b, "heldout": True})
 
+    # Per-sample diagnosed power: the baseline plus the findings' correction of the sample's
+    # block, exactly the terms summed into the trip energies above, so it integrates to the
+    # trip's 'diagnosed' energy (battery trips over the samples with measured power, dt_fit;
+    # the others over every sample, dt_s).
+    corr_block = np.zeros(nb)
+    if findings:
+        corr_block = np.where(fold_t[btrip] >= 0, np.where(np.isfinite(oof) & (blocks.dur > 0), oof, 0.0), corr_all_no_trip)
+    sample_power = pl.DataFrame({
+        "vehicle_id": samples["vehicle_id"], "trip_id": samples["trip_id"], "sample_index": samples["sample_index"],
+        "power_diagnosed_w": base + corr_block[of_sample],
+    })
+
     from pipeline.diagnose.locate import residual_locations
 
     locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=oof[of_sample], of_sample=of_sample, blocks_dur=blocks.dur)
     return Diagnosis(
         dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not findings else findings[0].before, findings=findings,
-        final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows,
+        final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
     )
 
 

@@ -8,13 +8,37 @@ counted; any other unparseable value becomes null and is counted.
 
 from __future__ import annotations
 
+import datetime as dt
+import io
+import logging
+import re
+import zlib
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote
 
 import polars as pl
 
 from pipeline.schema import CATEGORICAL_LEVELS, CONTRACT_SAMPLE_COLUMNS, REQUIRED_SAMPLE_COLUMNS
+
+log = logging.getLogger(__name__)
+
+TIMESTAMP_MIN = dt.datetime(1900, 1, 1, tzinfo=dt.UTC)
+TIMESTAMP_MAX = dt.datetime(2200, 1, 1, tzinfo=dt.UTC)
+"""Plausible sample times. Outside them a clock is broken (year 0, year 99999), and
+such values also overflow Python's datetime in the trip summaries."""
+
+VEHICLE_ID_MAX_CHARS = 200
+"""Longest vehicle id, percent-quoted as a file name: the samples are partitioned by
+vehicle in folders ``vehicle_id=<id>`` (``pipeline/store/sample_files.py``), and a
+folder name has at most 255 bytes."""
+
+ISO_FORMATS_AWARE = ("%Y-%m-%dT%H:%M:%S%.f%#z", "%Y-%m-%d %H:%M:%S%.f%#z")
+ISO_FORMATS_NAIVE = ("%Y-%m-%dT%H:%M:%S%.f", "%Y-%m-%d %H:%M:%S%.f")
+"""ISO-8601 with and without an offset (``Z``, ``+02:00``), ``T`` or space, any fraction.
+Explicit formats, so one odd value in the first row cannot decide how a whole
+column is parsed (format inference only tries what these leave unparsed)."""
 
 
 class QuarantineError(Exception):
@@ -68,15 +92,42 @@ def discover(directory: Path) -> list[Path]:
     return sorted(files)
 
 
+def _gunzip_salvage(path: Path) -> bytes:
+    """Decompress a ``.gz`` file; a stream cut short (a logger killed mid-write) gives what it holds.
+
+    The lines before the cut are as good as those of a plain CSV cut mid-row,
+    which the CSV reader keeps too; the cut is logged. A file from which
+    nothing can be decompressed raises ``zlib.error`` or ``EOFError``.
+    """
+    data, out = path.read_bytes(), bytearray()
+    while data:  # a .gz file may hold several members, one after the other
+        d = zlib.decompressobj(wbits=31)
+        try:
+            out += d.decompress(data)
+        except zlib.error:
+            if not out:
+                raise
+            log.warning("%s: gzip data corrupt after %d bytes; the CSV before it is read", path, len(out))
+            break
+        if not d.eof:
+            if not out:
+                raise EOFError("gzip stream ends before any data")
+            log.warning("%s: gzip stream ends early (file cut short); %d bytes of CSV salvaged", path, len(out))
+            break
+        data = d.unused_data
+    return bytes(out)
+
+
 def _read_raw(path: Path) -> pl.DataFrame:
     name = path.name.lower()
     try:
         if name.endswith(".parquet"):
             return pl.read_parquet(path)
+        source = io.BytesIO(_gunzip_salvage(path)) if name.endswith(".gz") else path
         # Everything as text first: a single "ERR" in a numeric column must cost
         # one value, not the whole file.
         return pl.read_csv(
-            path,
+            source,
             infer_schema=False,
             null_values=["", "NA", "NaN", "nan", "null", "NULL", "None"],
             truncate_ragged_lines=True,
@@ -97,17 +148,88 @@ def _parse_timestamp(col: pl.Series) -> tuple[pl.Series, int]:
         if col.dtype.time_zone is None:
             return col.dt.replace_time_zone("UTC").dt.cast_time_unit("us"), int(col.is_not_null().sum())
         return col.dt.convert_time_zone("UTC").dt.cast_time_unit("us"), 0
-    if col.dtype != pl.String:
-        col = col.cast(pl.String, strict=False)
-    aware = col.str.to_datetime(time_zone="UTC", strict=False, time_unit="us")
-    missing = aware.is_null() & col.is_not_null()
-    n_naive = 0
-    if missing.any():
-        naive = col.str.to_datetime(strict=False, time_unit="us").dt.replace_time_zone("UTC")
-        use_naive = missing & naive.is_not_null()
-        n_naive = int(use_naive.sum())
-        aware = pl.select(pl.when(use_naive).then(naive).otherwise(aware)).to_series()
-    return aware.alias("timestamp"), n_naive
+    if col.dtype == pl.Null:
+        return pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC")), 0
+    col = _as_text(col).str.strip_chars()
+    aware = _first_parse(col, ISO_FORMATS_AWARE, aware=True)
+    naive = _first_parse(col, ISO_FORMATS_NAIVE, aware=False)
+    use_naive = aware.is_null() & naive.is_not_null()
+    n_naive = int(use_naive.sum())
+    out = pl.select(pl.when(use_naive).then(naive).otherwise(aware)).to_series()
+    return out.alias("timestamp"), n_naive
+
+
+def _first_parse(col: pl.Series, formats: tuple[str, ...], aware: bool) -> pl.Series:
+    """Each value parsed by the first format that fits, then by inference; null when none does."""
+    out = pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC"))
+    for fmt in (*formats, None):
+        todo = out.is_null() & col.is_not_null()
+        if not todo.any():
+            break
+        try:
+            if aware:
+                got = col.str.to_datetime(fmt, time_zone="UTC", strict=False, time_unit="us")
+            else:
+                got = col.str.to_datetime(fmt, strict=False, time_unit="us").dt.replace_time_zone("UTC")
+        except pl.exceptions.PolarsError:
+            continue  # inference found no format for these values: they stay unparsed
+        if aware and got.dtype.time_zone is None:  # inference chose a naive format
+            continue
+        out = pl.select(pl.when(todo).then(got).otherwise(out)).to_series().alias("timestamp")
+    return out
+
+
+def _as_text(col: pl.Series) -> pl.Series:
+    """Any flat column as text (binary decoded leniently, durations and times via str)."""
+    if col.dtype == pl.Binary:
+        return pl.Series(col.name, [None if v is None else v.decode("utf-8", "replace") for v in col.to_list()], dtype=pl.String)
+    try:
+        return col.cast(pl.String, strict=False)
+    except pl.exceptions.PolarsError:
+        return pl.Series(col.name, [None if v is None else str(v) for v in col.to_list()], dtype=pl.String)
+
+
+def _check_column_types(raw: pl.DataFrame, path: Path) -> None:
+    """Quarantine a file whose contract column has a type no value of it can be read from.
+
+    A numeric column may come as numbers or text; a text column as text,
+    categories or numbers (vehicle 17); the timestamp as text or a Parquet
+    timestamp. Nested values (lists, structs), booleans and durations where a
+    measurement belongs, or a timestamp that is a bare number or a date
+    without a time, say the file is not in the contract's shape.
+    """
+    for name, want in CONTRACT_SAMPLE_COLUMNS.items():
+        if name not in raw.columns:
+            continue
+        got = raw[name].dtype
+        if name == "timestamp":
+            ok = isinstance(got, (pl.String, pl.Null, pl.Categorical, pl.Enum, pl.Datetime))
+            expected = "ISO-8601 text or a Parquet timestamp"
+        elif want == pl.String():
+            ok = not (got.is_nested() or got == pl.Object)
+            expected = "text"
+        else:
+            ok = got.is_numeric() or isinstance(got, (pl.String, pl.Null, pl.Categorical, pl.Enum))
+            expected = "a number"
+        if not ok:
+            raise QuarantineError(path, "column_wrong_type", f"column {name} holds {got}, expected {expected}")
+
+
+def _normalise_names(raw: pl.DataFrame, path: Path) -> pl.DataFrame:
+    """Trim spaces and a byte-order mark from column names; a contract column twice is ambiguous.
+
+    A contract column that appears twice (exactly, which the CSV reader
+    renames ``<name>_duplicated_0``, or after trimming) cannot be read
+    without guessing which copy is right, so the file is quarantined.
+    Unknown columns whose trimmed names collide keep their names as read.
+    """
+    cleaned = [c.replace("\ufeff", "").strip() for c in raw.columns]
+    bases = Counter(b for b in (re.sub(r"_duplicated_\d+$", "", n) for n in cleaned) if b in CONTRACT_SAMPLE_COLUMNS)
+    twice = sorted(b for b, k in bases.items() if k > 1)
+    if twice:
+        raise QuarantineError(path, "duplicate_column", f"column {', '.join(twice)} appears more than once")
+    count = Counter(cleaned)
+    return raw.rename({c: n for c, n in zip(raw.columns, cleaned, strict=True) if n != c and count[n] == 1 and n not in raw.columns})
 
 
 def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects]:
@@ -116,15 +238,19 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     Needs the required contract columns; keeps unknown extra columns as text
     or as read. Returns the typed frame and the rejects.
     """
-    raw = raw.rename({c: c.strip() for c in raw.columns if c != c.strip()})
+    raw = _normalise_names(raw, path)
     missing = [c for c in REQUIRED_SAMPLE_COLUMNS if c not in raw.columns]
     if missing:
         raise QuarantineError(path, "missing_required_columns", "missing " + ", ".join(missing))
     if raw.height == 0:
         raise QuarantineError(path, "empty_file", "no data rows")
+    _check_column_types(raw, path)
 
     rejects = RowRejects()
     ts, n_naive = _parse_timestamp(raw["timestamp"])
+    ts_out_of_range = ts.is_not_null() & ((ts < TIMESTAMP_MIN) | (ts >= TIMESTAMP_MAX))
+    if ts_out_of_range.any():
+        ts = pl.select(pl.when(ts_out_of_range).then(None).otherwise(ts)).to_series().alias("timestamp")
     cols: dict[str, pl.Series] = {}
     for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
         if name == "timestamp":
@@ -135,11 +261,12 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
             continue
         src = raw[name]
         if dtype == pl.String():
-            out = src.cast(pl.String, strict=False).str.strip_chars()
+            out = _as_text(src).str.strip_chars()
             if name in CATEGORICAL_LEVELS:
                 out = out.str.to_lowercase()
         else:
-            out = src.cast(pl.String, strict=False).str.strip_chars().cast(dtype, strict=False) if src.dtype == pl.String else src.cast(dtype, strict=False)
+            text_like = isinstance(src.dtype, (pl.String, pl.Categorical, pl.Enum))
+            out = _as_text(src).str.strip_chars().cast(dtype, strict=False) if text_like else src.cast(dtype, strict=False)
             # NaN and inf carry no measurement; treat them as missing values.
             out = pl.select(pl.when(out.is_finite()).then(out).otherwise(None)).to_series().alias(name)
         cols[name] = out.alias(name)
@@ -153,7 +280,7 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     for name in CONTRACT_SAMPLE_COLUMNS:
         if name not in raw.columns or name in ("vehicle_id", "trip_id", "timestamp", "speed_kmh"):
             continue  # these make the row unusable: counted once below, as bad_row
-        was = raw[name].cast(pl.String, strict=False).str.strip_chars()
+        was = _as_text(raw[name]).str.strip_chars()
         was_present = was.is_not_null() & (was != "")
         bad = was_present & frame[name].is_null()
         if name in CATEGORICAL_LEVELS:
@@ -174,8 +301,11 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
             rejects.nulled[(v, t, "timestamp_naive_assumed_utc")] += n
         rejects.details["timestamp_naive_assumed_utc"] = "timestamps without offset taken as UTC"
 
+    too_long = [v for v in frame["vehicle_id"].unique().drop_nulls().to_list() if len(quote(v, safe="-_.")) > VEHICLE_ID_MAX_CHARS]
     row_rules = {
         "bad_row:missing_key": frame["vehicle_id"].is_null() | frame["trip_id"].is_null(),
+        "bad_row:vehicle_id_too_long": frame["vehicle_id"].is_in(too_long),
+        "bad_row:timestamp_out_of_range": ts_out_of_range,
         "bad_row:timestamp": frame["timestamp"].is_null(),
         "bad_row:speed": frame["speed_kmh"].is_null(),
     }
@@ -188,7 +318,11 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
             drop = drop | mask
     rejects.details.setdefault("bad_row:missing_key", "row without vehicle_id or trip_id")
     rejects.details.setdefault("bad_row:timestamp", "timestamp missing or not ISO-8601")
-    bad_speed = raw["speed_kmh"].cast(pl.String, strict=False).filter(frame["speed_kmh"].is_null()).drop_nulls().head(1).to_list()
+    rejects.details.setdefault("bad_row:vehicle_id_too_long", f"vehicle_id longer than {VEHICLE_ID_MAX_CHARS} characters as a file name")
+    if ts_out_of_range.any():
+        example = _as_text(raw["timestamp"]).filter(ts_out_of_range).head(1).to_list()[0]
+        rejects.details["bad_row:timestamp_out_of_range"] = f"timestamp outside {TIMESTAMP_MIN.year}-{TIMESTAMP_MAX.year - 1} (e.g. {example!r}): the logger's clock is wrong"
+    bad_speed = _as_text(raw["speed_kmh"]).filter(frame["speed_kmh"].is_null()).drop_nulls().head(1).to_list()
     example = f" (e.g. {bad_speed[0]!r})" if bad_speed else ""
     rejects.details.setdefault("bad_row:speed", f"speed_kmh missing or not a number{example}")
     if drop.any():

@@ -30,6 +30,12 @@ class ProcessedTrip:
     status: str = "new"  # new | replaced | unchanged | rejected
     reject_rule: str | None = None
     reject_reason: str | None = None
+    n_samples: int = 0  # cleaned samples stored (kept when ``samples`` is released after writing)
+
+    @property
+    def stored(self) -> bool:
+        """The trip's content is written by this run (new or replaced)."""
+        return self.status in ("new", "replaced")
 
 
 def split_trips(frame: pl.DataFrame) -> list[tuple[str, str, pl.DataFrame]]:
@@ -76,4 +82,5 @@ def process_trip(vehicle_id: str, trip_id: str, rows: pl.DataFrame, known_hash: 
         summary,
         events + cleaned.events + derived.events,
         status="replaced" if known_hash is not None else "new",
+        n_samples=derived.frame.height,
     )

@@ -98,7 +98,7 @@ def apply_schema(con: duckdb.DuckDBPyConnection) -> None:
         con.execute(f.read_text())
 
 
-PARQUET_VIEWS = ("samples", "sample_predictions")
+PARQUET_VIEWS = ("samples", "sample_predictions", "sample_diagnosed")
 
 
 def refresh_views(con: duckdb.DuckDBPyConnection, db_path: Path) -> None:
@@ -114,7 +114,11 @@ def _empty_view_columns(name: str) -> dict:
     from pipeline.schema import SAMPLE_COLUMNS
 
     if name == "samples":
-        return {**SAMPLE_COLUMNS, "content_hash": pl.String()}
+        return {**SAMPLE_COLUMNS, "content_hash": pl.String(), "month": pl.String()}
+    if name == "sample_diagnosed":
+        from pipeline.diagnose.report import DIAGNOSED_COLUMNS
+
+        return DIAGNOSED_COLUMNS
     from pipeline.models.fit import PREDICTION_COLUMNS
 
     return PREDICTION_COLUMNS
@@ -122,16 +126,20 @@ def _empty_view_columns(name: str) -> dict:
 
 def parquet_view_sql(name: str, db_path: Path, view_kind: str = "view") -> str:
     """A view over this database's Parquet files (``sql/views/<name>.sql``), or an empty typed view."""
-    from pipeline.store.paths import predictions_dir
+    from pipeline.store.paths import diagnosed_dir, predictions_dir
     from pipeline.store.sample_files import duckdb_type
 
-    folder = (samples_dir(db_path) if name == "samples" else predictions_dir(db_path)).resolve()
-    has_files = any(folder.glob("*/*.parquet")) if folder.is_dir() else False
+    folder = {"samples": samples_dir, "sample_diagnosed": diagnosed_dir}.get(name, predictions_dir)(db_path).resolve()
+    # samples are Hive-partitioned (vehicle_id=<v>/month=<YYYY-MM>/), predictions one folder per run
+    pattern = "*/*/*.parquet" if name == "samples" else "*/*.parquet"
+    has_files = any(folder.glob(pattern)) if folder.is_dir() else False
     create = "create or replace temp view" if view_kind == "temp" else "create or replace view"
     if has_files:
         template = (sql_files("views")[0].parent / f"{name}.sql").read_text()
-        glob = str(folder / "*" / "*.parquet").replace("'", "''")
-        return template.replace("{samples_glob}", glob).replace("{predictions_glob}", glob).replace("create or replace view", create)
+        glob = str(folder / pattern).replace("'", "''")
+        for placeholder in ("{samples_glob}", "{predictions_glob}", "{diagnosed_glob}"):
+            template = template.replace(placeholder, glob)
+        return template.replace("create or replace view", create)
     cols = ", ".join(f"cast(null as {duckdb_type(t)}) as {c}" for c, t in _empty_view_columns(name).items())
     return f"{create} {name} as select {cols} where false"
 

@@ -19,6 +19,15 @@ def predictions_dir(db_path: Path) -> Path:
     return db_path.with_name(db_path.stem + ".predictions")
 
 
+def diagnosed_dir(db_path: Path) -> Path:
+    """Per-sample diagnosed power of each diagnosis: ``fleet.duckdb`` -> ``fleet.predictions/diagnosed/run_<stamp>/``.
+
+    Inside the predictions folder (readable by locked-down readers) but one level
+    deeper, so the ``fit_<id>/*.parquet`` glob of ``sample_predictions`` never sees it.
+    """
+    return predictions_dir(db_path) / "diagnosed"
+
+
 def lock_path(db_path: Path) -> Path:
     db_path = Path(db_path)
     return db_path.with_name(db_path.name + ".lock")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 from urllib.parse import quote
@@ -27,17 +28,41 @@ def duckdb_type(dtype: pl.DataType) -> str:
 
 
 def _safe(name: str) -> str:
-    return quote(name, safe="-_.") or "_"
+    """An id as one file-name part: percent-quoted, never hidden or ``..``, at most 120 characters.
+
+    A leading ``.`` would make a hidden file (removed as a leftover by
+    ``remove_orphans``) or, as ``.`` and ``..``, a path outside the vehicle's
+    folder; a long id would pass the 255-byte file-name limit.
+    """
+    text = quote(name, safe="-_.") or "_"
+    if text.startswith("."):
+        text = "%2E" + text[1:]
+    if len(text) > 120:
+        text = text[:80] + "~" + hashlib.blake2b(name.encode(), digest_size=8).hexdigest()
+    return text
 
 
-def relative_samples_file(vehicle_id: str, trip_id: str, content_hash: str) -> str:
-    """``<vehicle>/<trip>__<hash>.parquet``: content-addressed, so a rewrite of the same content is a no-op."""
-    return f"{_safe(vehicle_id)}/{_safe(trip_id)}__{content_hash[:16]}.parquet"
+def relative_samples_file(vehicle_id: str, trip_id: str, content_hash: str, month: str) -> str:
+    """``vehicle_id=<v>/month=<YYYY-MM>/<trip>__<hash>.parquet``.
+
+    Hive-partitioned by vehicle and month (the trip's start, UTC), so DuckDB
+    reads only the folders a query's ``vehicle_id`` filter names and the
+    folder can be queried in place by any Hive-aware engine; content-addressed,
+    so a rewrite of the same content is a no-op. DuckDB URL-decodes the
+    partition values, which undoes ``_safe``'s quoting.
+    """
+    return f"vehicle_id={_safe(vehicle_id)}/month={month}/{_safe(trip_id)}__{content_hash[:16]}.parquet"
+
+
+def trip_month(frame: pl.DataFrame) -> str:
+    """``YYYY-MM`` of a trip's first timestamp (UTC); ``unknown`` without timestamps."""
+    first = frame["timestamp"].min() if "timestamp" in frame.columns else None
+    return first.strftime("%Y-%m") if first is not None else "unknown"
 
 
 def write_samples(folder: Path, frame: pl.DataFrame, vehicle_id: str, trip_id: str, content_hash: str) -> str:
     """Write a trip's samples atomically (temp name, fsync, rename); returns the relative path."""
-    rel = relative_samples_file(vehicle_id, trip_id, content_hash)
+    rel = relative_samples_file(vehicle_id, trip_id, content_hash, trip_month(frame))
     path = Path(folder) / rel
     path.parent.mkdir(parents=True, exist_ok=True)
     columns = [c for c in SAMPLE_COLUMNS if c in frame.columns]
@@ -60,8 +85,8 @@ def remove_orphans(folder: Path, referenced: set[str]) -> int:
     if not folder.is_dir():
         return 0
     n = 0
-    for p in folder.glob("*/*"):
-        rel = f"{p.parent.name}/{p.name}"
+    for p in folder.glob("*/*/*"):
+        rel = f"{p.parent.parent.name}/{p.parent.name}/{p.name}"
         if p.name.startswith(".") or (p.suffix == ".parquet" and rel not in referenced):
             try:
                 p.unlink()

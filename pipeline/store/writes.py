@@ -83,7 +83,7 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
                 event_rows.append(
                     {"run_id": run_id, "vehicle_id": t.vehicle_id, "trip_id": t.trip_id, "source_file": fr.path, "rule": e.rule, "action": e.action, "n_samples": e.n_samples, "detail": e.detail}
                 )
-            if t.samples is None:
+            if not t.stored:
                 continue
             replaced_keys.append((t.vehicle_id, t.trip_id))
             trip_rows.append(
@@ -96,6 +96,8 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
         con.execute("delete from trips using _replaced r where trips.vehicle_id = r.vehicle_id and trips.trip_id = r.trip_id")
         con.unregister("_replaced")
     if trip_rows:
+        # One trip in two files of a batch: the later content replaces the earlier, as across batches.
+        trip_rows = list({(r["vehicle_id"], r["trip_id"]): r for r in trip_rows}.values())
         _insert(con, "trips", pl.DataFrame(trip_rows, infer_schema_length=None))
     if event_rows:
         _insert(con, "cleaning_events", pl.DataFrame(event_rows))
@@ -125,6 +127,8 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
         [run_id],
     )
 
+    # This writer holds the lock, so another run still marked running was killed.
+    con.execute("update ingestion_runs set status = 'interrupted' where status = 'running' and run_id <> ?", [run_id])
     status = "running" if not final else ("partial" if (summary.files_quarantined or summary.trips_rejected) else "ok")
     s = summary
     con.execute(

@@ -24,18 +24,62 @@ def fleet_db(tmp_path_factory):
 
 
 def test_overview_outputs_follow_the_filters(fleet_db):
-    kpis, _, _, rows = overview_outputs(fleet_db, "", None, None)
+    kpis, _, _, _, rows = overview_outputs(fleet_db, "", None, None)
     assert len(rows) == 8
     n_v0 = run_query(fleet_db, "select count(*) from trips where vehicle_id = 'v0'").item()
-    _, _, _, rows_v0 = overview_outputs(fleet_db, "v0", None, None)
+    _, _, _, _, rows_v0 = overview_outputs(fleet_db, "v0", None, None)
     assert len(rows_v0) == n_v0 == 4
-    _, trend, _, rows_none = overview_outputs(fleet_db, "", "2030-01-01", "2030-12-31")
-    assert rows_none == [] and "No trips match" in trend.layout.annotations[0].text
+    _, trend, _, note, rows_none = overview_outputs(fleet_db, "", "2030-01-01", "2030-12-31")
+    assert (
+        rows_none == []
+        and "No trips match" in trend.layout.annotations[0].text
+        and "No trips match" in note
+    )
+
+
+def test_style_filter_uses_fleet_terciles(analysed_db):
+    cut = run_query(
+        analysed_db,
+        "select quantile_cont(pke_mps2, 1/3) lo, quantile_cont(pke_mps2, 2/3) hi from trips",
+    ).row(0)
+    expected = {
+        "calm": run_query(
+            analysed_db, f"select count(*) from trips where pke_mps2 <= {cut[0]}"
+        ).item(),
+        "normal": run_query(
+            analysed_db,
+            f"select count(*) from trips where pke_mps2 > {cut[0]} and pke_mps2 <= {cut[1]}",
+        ).item(),
+        "aggressive": run_query(
+            analysed_db, f"select count(*) from trips where pke_mps2 > {cut[1]}"
+        ).item(),
+    }
+    for cls, n in expected.items():
+        kpis, trend, per_vehicle, note, rows = overview_outputs(analysed_db, "", None, None, cls)
+        assert kpis[0].children[1].children == str(n) and len(rows) == n
+        assert all(cut[0] >= r["pke_mps2"] - 0.005 for r in rows) if cls == "calm" else True
+    assert sum(expected.values()) == 24
+
+
+def test_overview_aggregates_a_big_fleet(tmp_path):
+    from benchmarks.bench_dashboard_analysis import generate_trip_summaries
+
+    db = tmp_path / "big.duckdb"
+    n = generate_trip_summaries(db, n_vehicles=20, days=60, seed=3)
+    kpis, trend, per_vehicle, note, rows = overview_outputs(db, "", None, None)
+    assert kpis[0].children[1].children == str(n) and len(rows) == 500 and f"of {n:,} trips" in note
+    weekly = run_query(
+        db,
+        "select 100 * sum(energy_kwh_measured) / sum(distance_km) filter (where energy_kwh_measured is not null) from trips",
+    ).item()
+    bars = dict(zip(per_vehicle.data[0].x, per_vehicle.data[0].y, strict=True))
+    assert len(bars) == 20 and min(bars.values()) < weekly < max(bars.values())
+    assert trend.data[0].name == "each vehicle (20)" and trend.data[-1].name.startswith("selection")
 
 
 def test_overview_explains_missing_database(tmp_path):
-    kpis, fig, _, rows = overview_outputs(tmp_path / "none.duckdb", "", None, None)
-    assert "No data yet" in kpis[0].children and rows == []
+    kpis, fig, _, note, rows = overview_outputs(tmp_path / "none.duckdb", "", None, None)
+    assert "No data yet" in kpis[0].children and rows == [] and "No data yet" in note
 
 
 @pytest.mark.browser
@@ -47,9 +91,18 @@ def test_overview_in_a_real_browser(dash_duo, fleet_db):
     assert len(dash_duo.find_elements("#overview-table tbody tr")) == 1 + 8  # header row + 8 trips
     # filter to one vehicle: the table and the KPI follow
     dash_duo.select_dcc_dropdown("#overview-vehicle", index=1)
-    dash_duo.wait_for_text_to_equal("#overview-kpis > div:first-child > div:last-child", "4", timeout=20)
+    dash_duo.wait_for_text_to_equal(
+        "#overview-kpis > div:first-child > div:last-child", "4", timeout=20
+    )
     assert len(dash_duo.find_elements("#overview-table tbody tr")) == 1 + 4
-    assert dash_duo.find_elements("#overview-temperature .main-svg")
+    assert dash_duo.find_elements("#overview-vehicles .main-svg")
+    # the style filter: calm trips only (fleet PKE terciles of 8 trips: fewer than 4 of this vehicle's)
+    dash_duo.select_dcc_dropdown("#overview-style", index=1)
+    dash_duo.wait_for_text_to_equal(
+        "#overview-table-note",
+        f"{len(dash_duo.find_elements('#overview-table tbody tr')) - 1} trips, newest first",
+        timeout=20,
+    )
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "overview.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]

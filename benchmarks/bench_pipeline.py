@@ -1,0 +1,191 @@
+"""Throughput and memory of the pipeline, per stage and end to end, against a pandas + scipy reference.
+
+Run: ``make bench`` (1 M samples) or
+``python -m benchmarks.bench_pipeline --sizes 1e6 1e7 5e7 --formats parquet csv``.
+Prints tables; not part of the test suite. For each fleet size (synthetic
+fleets from ``evpipe simulate``, re-written all as Parquet or all as CSV):
+
+- per stage (parse, clean, derive, store = samples Parquet) samples/s,
+  timed in-process over every file; fit and diagnose timed by running them;
+- end to end ``evpipe ingest`` in a child process (``local`` and
+  ``processes`` executors), wall time and peak resident memory of the
+  process tree (``os.wait4``);
+- the reference (``benchmarks/reference_pandas.py``) on the same files, in a
+  child process, and the ratio evpipe / reference;
+- the scaling exponent of ingest time between the smallest and largest size
+  (1.0 = linear).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import polars as pl
+
+from pipeline.simulate import SimulationConfig, simulate_fleet
+
+SAMPLES_PER_TRIP = 1350  # about the simulator's mean trip at 1 Hz
+
+
+def make_fleet(root: Path, n_samples: int, fmt: str, seed: int = 3) -> tuple[Path, int]:
+    """A synthetic fleet of about ``n_samples`` samples, every file in ``fmt`` (parquet | csv)."""
+    n_vehicles = max(2, min(100, round(math.sqrt(n_samples / SAMPLES_PER_TRIP))))
+    trips = max(1, round(n_samples / (n_vehicles * SAMPLES_PER_TRIP)))
+    sim = simulate_fleet(root / "sim", SimulationConfig(seed=seed, n_vehicles=n_vehicles, trips_per_vehicle=trips), overwrite=True)
+    out = root / fmt
+    out.mkdir(parents=True, exist_ok=True)
+    for f in sim.files:
+        frame = pl.read_parquet(f) if f.suffix == ".parquet" else pl.read_csv(f, infer_schema_length=0)
+        target = out / f.relative_to(sim.out_dir)
+        target = target.with_name(target.name.split(".")[0] + (".parquet" if fmt == "parquet" else ".csv"))
+        target.parent.mkdir(parents=True, exist_ok=True)
+        frame.write_parquet(target) if fmt == "parquet" else frame.write_csv(target)
+    (out / "vehicles.csv").write_bytes((sim.out_dir / "vehicles.csv").read_bytes())
+    return out, sim.n_samples
+
+
+def stage_profile(source: Path, work: Path) -> dict[str, float]:
+    """Seconds per ingest stage over every file, in this process (local executor)."""
+    from pipeline.clean.trip import TripRejected, clean_trip
+    from pipeline.derive.trip import derive_trip, summarise_trip
+    from pipeline.ingest import native
+    from pipeline.ingest.hashing import trip_content_hash
+    from pipeline.ingest.trips import split_trips
+    from pipeline.store.sample_files import write_samples
+
+    t = dict.fromkeys(("parse", "hash", "clean", "derive", "store"), 0.0)
+    folder = work / "stage.samples"
+    for path in native.discover(source):
+        t0 = time.perf_counter()
+        try:
+            frame, _ = native.read_file(path)
+        except native.QuarantineError:
+            continue
+        parts = split_trips(frame)
+        t1 = time.perf_counter()
+        t["parse"] += t1 - t0
+        for vid, tid, rows in parts:
+            t0 = time.perf_counter()
+            h = trip_content_hash(rows)
+            t1 = time.perf_counter()
+            try:
+                cleaned = clean_trip(rows)
+            except TripRejected:
+                continue
+            t2 = time.perf_counter()
+            derived = derive_trip(cleaned.frame)
+            summarise_trip(derived, cleaned.has_battery_data, cleaned.sample_rate_hz)
+            t3 = time.perf_counter()
+            write_samples(folder, derived.frame, vid, tid, h)
+            t4 = time.perf_counter()
+            t["hash"] += t1 - t0
+            t["clean"] += t2 - t1
+            t["derive"] += t3 - t2
+            t["store"] += t4 - t3
+    return t
+
+
+def timed_child(argv: list[str]) -> tuple[float, float, int]:
+    """(wall s, peak RSS of the child and its children MB, exit code) of a command."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    peak_mb = usage.ru_maxrss / 1024  # Linux: the largest of the child and the children it waited for
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return wall, peak_mb, proc.returncode
+
+
+def _evpipe(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pipeline.cli", *args]
+
+
+def _reference_cmd(source: Path, db: Path) -> list[str]:
+    code = (
+        "import sys; from pathlib import Path; from benchmarks.reference_pandas import ingest_reference; "
+        "from pipeline.ingest.native import discover; "
+        f"print(ingest_reference(discover(Path({str(source)!r})), Path({str(db)!r})))"
+    )
+    return [sys.executable, "-c", code]
+
+
+def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: bool) -> dict:
+    source, n = make_fleet(work, n_target, fmt)
+    row: dict = {"samples": n, "format": fmt}
+    stages = stage_profile(source, work)
+    for k, v in stages.items():
+        row[f"{k}_msps"] = n / v / 1e6 if v else float("nan")
+    db = work / "local.duckdb"
+    row["ingest_s"], row["ingest_peak_mb"], _ = timed_child(_evpipe("ingest", str(source), "--db", str(db), "--no-progress"))
+    dbp = work / "procs.duckdb"
+    row["ingest_procs_s"], row["ingest_procs_peak_mb"], _ = timed_child(
+        _evpipe("ingest", str(source), "--db", str(dbp), "--no-progress", "--executor", "processes", "--workers", str(workers))
+    )
+    ref_db = work / "reference.duckdb"
+    row["reference_s"], row["reference_peak_mb"], _ = timed_child(_reference_cmd(source, ref_db))
+    if with_models:
+        row["fit_s"], row["fit_peak_mb"], _ = timed_child(_evpipe("fit", "--db", str(db)))
+        row["diagnose_s"], row["diagnose_peak_mb"], _ = timed_child(_evpipe("diagnose", "--db", str(db)))
+    return row
+
+
+def _fmt(x) -> str:
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else (f"{x:,.3f}" if abs(x) < 10 else f"{x:,.0f}")
+    return str(x)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", nargs="+", type=float, default=[1e6], help="fleet sizes in samples (default 1e6)")
+    ap.add_argument("--formats", nargs="+", choices=["parquet", "csv"], default=["parquet", "csv"])
+    ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    ap.add_argument("--no-models", action="store_true", help="skip fit and diagnose")
+    args = ap.parse_args()
+
+    rows = []
+    for fmt in args.formats:
+        for size in args.sizes:
+            with tempfile.TemporaryDirectory(prefix="evpipe-bench-") as tmp:
+                print(f"... {fmt}, {size:,.0f} samples", file=sys.stderr, flush=True)
+                rows.append(bench_size(int(size), fmt, Path(tmp), args.workers, not args.no_models and size <= 2e6))
+
+    print("\nPer stage, in-process (million samples per second):")
+    print(f"{'format':8} {'samples':>11} {'parse':>7} {'hash':>7} {'clean':>7} {'derive':>7} {'store':>7}")
+    for r in rows:
+        print(f"{r['format']:8} {r['samples']:>11,} " + " ".join(f"{_fmt(r[k + '_msps']):>7}" for k in ("parse", "hash", "clean", "derive", "store")))
+
+    print(f"\nEnd to end (wall s, samples/s, peak memory MB; {args.workers} workers for 'processes'):")
+    print(f"{'format':8} {'samples':>11} {'local s':>8} {'local/s':>10} {'MB':>6} {'procs s':>8} {'procs/s':>10} {'MB':>6} {'pandas s':>9} {'MB':>6} {'speed-up':>9}")
+    for r in rows:
+        best = min(r["ingest_s"], r["ingest_procs_s"])
+        print(
+            f"{r['format']:8} {r['samples']:>11,} {r['ingest_s']:>8.1f} {r['samples'] / r['ingest_s']:>10,.0f} {r['ingest_peak_mb']:>6.0f} "
+            f"{r['ingest_procs_s']:>8.1f} {r['samples'] / r['ingest_procs_s']:>10,.0f} {r['ingest_procs_peak_mb']:>6.0f} "
+            f"{r['reference_s']:>9.1f} {r['reference_peak_mb']:>6.0f} {r['reference_s'] / best:>8.2f}x"
+        )
+    models = [r for r in rows if "fit_s" in r]
+    if models:
+        print("\nModels (wall s, samples/s, peak MB):")
+        for r in models:
+            print(
+                f"{r['format']:8} {r['samples']:>11,}  fit {r['fit_s']:.1f} s ({r['samples'] / r['fit_s']:,.0f}/s, {r['fit_peak_mb']:.0f} MB)"
+                f"  diagnose {r['diagnose_s']:.1f} s ({r['samples'] / r['diagnose_s']:,.0f}/s, {r['diagnose_peak_mb']:.0f} MB)"
+            )
+    for fmt in args.formats:
+        rs = sorted((r for r in rows if r["format"] == fmt), key=lambda r: r["samples"])
+        if len(rs) >= 2 and rs[-1]["samples"] > rs[0]["samples"]:
+            k = math.log(rs[-1]["ingest_s"] / rs[0]["ingest_s"]) / math.log(rs[-1]["samples"] / rs[0]["samples"])
+            print(f"\nScaling exponent of ingest time ({fmt}, {rs[0]['samples']:,} -> {rs[-1]['samples']:,} samples): {k:.2f} (1.00 = linear)")
+    print("\nTargets (issue 6): >= 10x the reference; >= 2 M samples/s end to end from Parquet on 2 cores; < 4 GB peak at 50 M samples.")
+
+
+if __name__ == "__main__":
+    main()

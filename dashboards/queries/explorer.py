@@ -1,0 +1,88 @@
+"""Queries of the trip explorer: one trip at a time, read through one short-lived read-only connection.
+
+The per-sample query returns up to ~72 000 rows (a 2 h trip at 10 Hz), so it
+is fetched as Arrow (``.pl()``) rather than row by row as the shared
+``query`` does (about 10x faster at that size); the SQL still comes from ``sql/dashboard/`` with bound
+parameters, and the connection is the locked-down one of ``run_query``.
+All queries of one trip share one connection, so they see one published
+state even while an ingestion publishes a new one.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from urllib.parse import parse_qs
+
+import polars as pl
+
+from dashboards.queries.common import database_ready, query, sql
+from pipeline.store.db import connect_readonly
+
+TIMEOUT_S = 10.0
+"""A trip's queries are interrupted after this long (a stuck read must not hold a Dash worker)."""
+
+__all__ = ["TripData", "database_ready", "parse_trip_key", "trip_data", "trip_from_search", "trips_of_vehicle", "vehicles"]
+
+
+@dataclass(frozen=True)
+class TripData:
+    """Everything the explorer shows for one trip (frames empty when absent)."""
+
+    trip_key: str
+    summary: dict | None  # the explorer_trip row; None when the trip does not exist
+    models: pl.DataFrame  # explorer_models
+    events: pl.DataFrame  # explorer_events
+    samples: pl.DataFrame  # explorer_samples with explorer_modelled and explorer_diagnosed joined on sample_index, in sample order
+
+
+def parse_trip_key(trip_key: str | None) -> tuple[str, str] | None:
+    """``"EV01/T002"`` -> ``("EV01", "T002")``; the vehicle id is everything before the first ``/``."""
+    if not trip_key or "/" not in trip_key:
+        return None
+    vehicle_id, trip_id = trip_key.split("/", 1)
+    return (vehicle_id, trip_id) if vehicle_id and trip_id else None
+
+
+def trip_from_search(search: str | None) -> str | None:
+    """The trip key of a URL query such as ``?trip=EV01/T002`` (or ``?trip=EV01%2FT002``), else None."""
+    values = parse_qs((search or "").lstrip("?")).get("trip")
+    return values[0] if values and parse_trip_key(values[0]) else None
+
+
+def vehicles(db_path: Path) -> pl.DataFrame:
+    return query(db_path, "explorer_vehicles")
+
+
+def trips_of_vehicle(db_path: Path, vehicle_id: str) -> pl.DataFrame:
+    return query(db_path, "explorer_trips", [vehicle_id], max_rows=100_000)
+
+
+def trip_data(db_path: Path, trip_key: str) -> TripData:
+    """Summary, model energies, cleaning events and per-sample series of one trip."""
+    key = parse_trip_key(trip_key)
+    if key is None:
+        raise ValueError(f"not a trip key (vehicle/trip): {trip_key!r}")
+    params = list(key)
+    con = connect_readonly(db_path, lock_down=True)
+    timer = threading.Timer(TIMEOUT_S, con.interrupt)
+    timer.start()
+
+    def frame(name: str) -> pl.DataFrame:
+        return con.sql(sql(name), params=params).pl()
+
+    try:
+        summary = frame("explorer_trip")
+        if summary.height == 0:
+            return TripData(trip_key, None, pl.DataFrame(), pl.DataFrame(), pl.DataFrame())
+        # Samples and each model's power are read apart and joined here: one three-way join
+        # in DuckDB cost ~75 ms for a 62 000-sample trip, the three reads and these joins ~45 ms.
+        samples = frame("explorer_samples")
+        for name in ("explorer_modelled", "explorer_diagnosed"):
+            samples = samples.join(frame(name), on="sample_index", how="left")
+        samples = samples.sort("sample_index")
+        return TripData(trip_key, summary.to_dicts()[0], frame("explorer_models"), frame("explorer_events"), samples)
+    finally:
+        timer.cancel()
+        con.close()

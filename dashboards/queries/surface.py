@@ -1,0 +1,17 @@
+"""Queries of the consumption-vs-road-surface page."""
+
+from __future__ import annotations
+
+import polars as pl
+
+from dashboards.queries.overview import frame
+
+
+def trips(con, params: list) -> pl.DataFrame:
+    """Per-trip consumption with surface and condition shares and the route covariates."""
+    return frame(con, "surface_trips", params)
+
+
+def distribution(con, params: list) -> pl.DataFrame:
+    """Raw consumption quantiles per dominant surface and per dominant road condition."""
+    return frame(con, "surface_distribution", params)

@@ -1,0 +1,120 @@
+"""Where the per-file work of `evpipe ingest` runs: in-process, a local process pool, or Dask.
+
+The per-file work (read, split, hash, clean, derive, summarise, write the
+trip's samples Parquet) is independent from file to file; only publishing
+the database is serial. So an executor is just an ordered map of
+``process_file_task`` over the changed files, with a bounded number in
+flight so memory stays flat however many files a run has:
+
+- ``local``: one process, file after file (the default; no start-up cost);
+- ``processes``: ``concurrent.futures.ProcessPoolExecutor`` with ``workers``
+  processes on this machine;
+- ``dask``: a ``dask.distributed`` cluster at ``scheduler`` (``tcp://host:8786``),
+  or a ``LocalCluster`` of ``workers`` processes when no address is given.
+  Workers write samples Parquet straight into the database's samples folder,
+  so on a real cluster that folder must be on a file system every worker
+  mounts at the same path (NFS, Lustre, a shared volume).
+
+Results come back in file order whatever the executor, and
+``pipeline.run`` reconciles them with the trips earlier files of the same
+run stored, so every executor produces the same database.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections import deque
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+EXECUTORS = ("local", "processes", "dask")
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """How to run the per-file stages: ``kind`` in EXECUTORS; ``workers`` processes; Dask ``scheduler`` address."""
+
+    kind: str = "local"
+    workers: int | None = None
+    scheduler: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in EXECUTORS:
+            raise ValueError(f"unknown executor {self.kind!r}; choose one of {', '.join(EXECUTORS)}")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers must be at least 1, got {self.workers}")
+        if self.scheduler and self.kind != "dask":
+            raise ValueError("--scheduler needs --executor dask")
+
+    @property
+    def n_workers(self) -> int:
+        return self.workers or max(1, len(os.sched_getaffinity(0)))
+
+
+@dataclass(frozen=True)
+class FileTask:
+    """One changed file to process (everything a worker needs, picklable)."""
+
+    path: str
+    size_bytes: int
+    mtime_ns: int
+    digest: str
+
+
+def ordered_map(fn, tasks: Iterable, config: ExecutorConfig, *args) -> Iterator:
+    """``fn(task, *args)`` for every task, yielded in task order, at most 2 x workers in flight."""
+    if config.kind == "local":
+        for task in tasks:
+            yield fn(task, *args)
+        return
+    with _pool(config, args) as (submit, result):
+        window = 2 * config.n_workers
+        pending: deque = deque()
+        for task in tasks:
+            pending.append(submit(fn, task))
+            if len(pending) >= window:
+                yield result(pending.popleft())
+        while pending:
+            yield result(pending.popleft())
+
+
+@contextmanager
+def _pool(config: ExecutorConfig, args: tuple):
+    if config.kind == "processes":
+        # spawn, not fork: polars and DuckDB thread pools do not survive a fork (the children hang).
+        with ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield (lambda fn, task: pool.submit(fn, task, *args)), (lambda fut: fut.result())
+        return
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    if config.scheduler:
+        client = Client(config.scheduler)
+    else:
+        cluster = LocalCluster(n_workers=config.n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        # Large shared arguments (the stored trips' hashes) go to the workers once.
+        # (wrapped in a list: scatter takes a bare dict as a mapping of names to data)
+        shared = [client.scatter([a], broadcast=True)[0] if isinstance(a, dict) else a for a in args]
+        yield (lambda fn, task: client.submit(fn, task, *shared, pure=False)), (lambda fut: fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def describe(config: ExecutorConfig) -> str:
+    if config.kind == "local":
+        return "local (1 process)"
+    if config.kind == "processes":
+        return f"processes ({config.n_workers} workers)"
+    return f"dask ({config.scheduler or f'local cluster of {config.n_workers} workers'})"
+
+
+def shared_path_note(samples_folder: Path) -> str:
+    return f"workers write samples to {samples_folder}: it must be mounted at the same path on every worker"

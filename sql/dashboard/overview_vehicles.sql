@@ -1,0 +1,31 @@
+-- overview_vehicles: per-vehicle summary of the trips matching the filters.
+-- Grain: vehicle_id. Units: distance [km], energy [kWh], consumption [kWh/100 km]
+-- (distance-weighted over trips with battery data), temperature [degC], PKE [m/s^2].
+-- Parameters: 1 vehicle_id or null (all), 2 start date or null, 3 end date or null (inclusive),
+-- 4 lower PKE bound [m/s^2] (exclusive) or null, 5 upper PKE bound [m/s^2] (inclusive) or null.
+with filtered as (
+    select * from trips
+    where ($1 is null or vehicle_id = $1)
+      and ($2 is null or start_time >= cast($2 as date))
+      and ($3 is null or start_time < cast($3 as date) + interval 1 day)
+      and ($4 is null or pke_mps2 > $4)
+      and ($5 is null or pke_mps2 <= $5)
+),
+per_vehicle as (
+    select
+        vehicle_id,
+        count(*)                                        as n_trips,
+        sum(distance_km)                                as distance_km,
+        sum(energy_kwh_measured)                        as energy_kwh_measured,
+        100 * sum(energy_kwh_measured) / nullif(sum(distance_km) filter (where energy_kwh_measured is not null), 0)
+                                                        as kwh_per_100km,
+        avg(mean_ambient_temp_c)                        as mean_ambient_temp_c,
+        median(pke_mps2)                                as median_pke_mps2
+    from filtered
+    group by vehicle_id
+),
+final as (
+    select p.*, v.model
+    from per_vehicle p left join vehicles v using (vehicle_id)
+)
+select * from final order by vehicle_id

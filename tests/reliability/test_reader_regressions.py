@@ -1,0 +1,109 @@
+"""One test per crash the fuzzing found, each a file that used to make ``run.ingest`` raise.
+
+Fixed in ``pipeline/ingest/native.py`` unless noted; each case states the
+rule the file now gets.
+"""
+
+from __future__ import annotations
+
+import gzip
+
+import polars as pl
+import pytest
+
+from pipeline import run
+from pipeline.store.paths import samples_dir
+from pipeline.store.query import run_checks
+from tests.factory import make_trip
+from tests.reliability.helpers import csv_bytes, q
+
+BASE = make_trip(60)
+GOOD_CSV = csv_bytes(BASE)
+
+
+def _ingest(tmp_path, files: dict):
+    src = tmp_path / "logs"
+    src.mkdir()
+    for name, payload in files.items():
+        if isinstance(payload, pl.DataFrame):
+            payload.write_parquet(src / name)
+        else:
+            (src / name).write_bytes(payload)
+    db = tmp_path / "fleet.duckdb"
+    s = run.ingest(src, db, progress=False)
+    assert s.rows_in == s.rows_stored + s.rows_rejected
+    if q(db, "select count(*) from trips")[0][0]:
+        assert all(n == 0 for n in run_checks(db).values()), run_checks(db)
+    return s, db
+
+
+@pytest.mark.parametrize(
+    ("name", "payload", "rule"),
+    [
+        ("space_dup.csv", GOOD_CSV.replace(b"speed_kmh", b"speed_kmh, speed_kmh", 1), "duplicate_column"),  # was DuplicateError
+        ("exact_dup.csv", GOOD_CSV.replace(b"soc_pct", b"speed_kmh,soc_pct", 1), "duplicate_column"),  # was silently the first copy
+        ("int_ts.parquet", BASE.with_columns(pl.col("timestamp").dt.epoch("ms")), "column_wrong_type"),  # was ComputeError
+        ("date_ts.parquet", BASE.with_columns(pl.col("timestamp").dt.date()), "column_wrong_type"),  # was one sample per day
+        ("list_ts.parquet", BASE.with_columns(timestamp=pl.lit([1])), "column_wrong_type"),  # was InvalidOperationError
+        ("struct_speed.parquet", BASE.with_columns(speed_kmh=pl.struct(a=pl.lit(1))), "column_wrong_type"),  # was InvalidOperationError
+        ("duration_speed.parquet", BASE.with_columns(speed_kmh=pl.duration(seconds=pl.int_range(60))), "column_wrong_type"),  # was InvalidOperationError
+        ("bool_speed.parquet", BASE.with_columns(speed_kmh=pl.lit(True)), "column_wrong_type"),  # was stored as 1 km/h
+    ],
+)
+def test_files_of_the_wrong_shape_are_quarantined_with_a_rule(tmp_path, name, payload, rule):
+    s, db = _ingest(tmp_path, {name: payload})
+    assert s.files_quarantined == 1 and s.exit_code == run.EXIT_PARTIAL
+    (got_rule, reason, n_rows), = q(db, "select rule, reason, n_rows from quarantine")
+    assert got_rule == rule and n_rows == 60
+    assert ("speed_kmh" in reason) or ("timestamp" in reason)
+
+
+@pytest.mark.parametrize(
+    ("name", "payload", "stored"),
+    [
+        ("year0.csv", GOOD_CSV.replace(b"2026-03-01", b"0000-01-01", 3), 57),  # was ValueError in the trip summary
+        ("year99999.csv", GOOD_CSV.replace(b"2026-03-01", b"+99999-01-01", 2), 58),  # was OverflowError
+        ("numeric_ts.csv", csv_bytes(BASE.with_columns(timestamp=pl.int_range(60))), 0),  # was ComputeError (format inference)
+        ("bad_utf8_id.parquet", BASE.with_columns(vehicle_id=pl.lit(b"\xff\xfe")), 60),  # was ComputeError: invalid utf8
+    ],
+)
+def test_unreadable_timestamps_and_ids_cost_rows_not_the_run(tmp_path, name, payload, stored):
+    s, db = _ingest(tmp_path, {name: payload})
+    assert s.rows_stored == stored and s.rows_rejected == 60 - stored
+    if stored < 60:
+        reasons = [r for (r,) in q(db, "select detail from cleaning_events where rule = 'bad_row' union all select reason from quarantine")]
+        assert any("timestamp" in r for r in reasons), reasons
+
+
+@pytest.mark.parametrize(("vehicle_id", "trip_id"), [(".", "."), ("..", ".."), (".hidden", ".hidden"), ("v1", "x" * 400), ("v1", "ü" * 200)])
+def test_ids_that_are_not_file_names_keep_their_samples(tmp_path, vehicle_id, trip_id):
+    """``pipeline/store/sample_files.py``: ``.``/``..`` left the samples folder, ``.x`` was deleted as a leftover, 400 chars passed the name limit."""
+    frame = BASE.with_columns(vehicle_id=pl.lit(vehicle_id), trip_id=pl.lit(trip_id))
+    s, db = _ingest(tmp_path, {"a.csv": csv_bytes(frame)})
+    assert s.rows_stored == 60
+    again = run.ingest(tmp_path / "logs", db, progress=False)  # removes unreferenced sample files: must keep these
+    assert again.files_unchanged == 1
+    assert q(db, "select count(*) from samples where vehicle_id = ? and trip_id = ?", [vehicle_id, trip_id]) == [(60,)]
+    folder = samples_dir(db).resolve()
+    assert all(folder in p.resolve().parents for p in tmp_path.rglob("*.parquet") if "logs" not in p.parts)
+
+
+def test_a_vehicle_id_too_long_for_a_folder_name_is_rejected_with_a_rule(tmp_path):
+    frame = BASE.with_columns(vehicle_id=pl.lit("ü" * 100))
+    s, db = _ingest(tmp_path, {"a.csv": csv_bytes(frame)})
+    assert s.rows_rejected == 60
+    assert q(db, "select rule, n_rows, reason like '%vehicle_id longer than%' from quarantine") == [("bad_row", 60, True)]
+
+
+def test_one_trip_in_two_files_of_one_batch_keeps_the_later(tmp_path):
+    """``pipeline/store/writes.py``: two rows for one trip in a batch broke the primary key (ConstraintException)."""
+    later = make_trip(60, seed=3)
+    s, db = _ingest(tmp_path, {"a.csv": GOOD_CSV, "b.csv": csv_bytes(later)})
+    assert (s.trips_new, s.trips_replaced) == (1, 1)
+    assert q(db, "select count(*), min(source_file like '%b.csv') from trips") == [(1, True)]
+
+
+def test_truncated_gzip_keeps_the_rows_before_the_cut(tmp_path):
+    whole = gzip.compress(csv_bytes(make_trip(600)))
+    s, db = _ingest(tmp_path, {"cut.csv.gz": whole[: len(whole) // 2]})
+    assert s.files_quarantined == 0 and 0 < s.rows_stored < 600  # was quarantined whole (EOFError)
