@@ -7,7 +7,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench browser clean sample-data bench-fit bench-diagnosis
+.PHONY: setup demo test lint format bench bench-dashboard browser clean sample-data bench-fit bench-diagnosis
 
 setup: $(STAMP)
 
@@ -50,6 +50,11 @@ clean:
 BENCH_SIZES ?= 1e6
 bench: setup
 	$(PY) -m benchmarks.bench_pipeline --sizes $(BENCH_SIZES)
+
+bench-dashboard: setup
+	$(PY) -m benchmarks.bench_dashboard_analysis
+	$(PY) -m benchmarks.bench_dashboard_diagnosis_sql
+	$(PY) -m benchmarks.bench_dashboard_explorer
 
 bench-fit: setup
 	$(PY) -m benchmarks.bench_fit --samples 1000000

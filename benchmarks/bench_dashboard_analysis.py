@@ -265,7 +265,7 @@ def bench_callbacks(db_path: Path | str, repeats: int = 30) -> list[dict]:
     """Time each page's output function over ``repeats`` filter states; one dict per callback with p50/p95 [ms]."""
     from dashboards.pages.overview import overview_outputs
     from dashboards.pages.style import style_outputs
-    from dashboards.pages.surface import surface_outputs
+    from dashboards.pages.surface import distribution_outputs, effects_outputs
     from dashboards.pages.temperature import temperature_outputs
 
     db_path = Path(db_path)
@@ -286,7 +286,10 @@ def bench_callbacks(db_path: Path | str, repeats: int = 30) -> list[dict]:
             band[(s["i"] // 2) % 2],
             ["speed"] if s["i"] % 3 else [],
         ),
-        "surface_outputs": lambda s: surface_outputs(db_path, s["vehicle"], s["start"], s["end"]),
+        "surface distribution_outputs": lambda s: distribution_outputs(
+            db_path, s["vehicle"], s["start"], s["end"], ("surface", "condition")[s["i"] % 2]
+        ),
+        "surface effects_outputs": lambda s: effects_outputs(db_path, s["vehicle"], s["start"], s["end"]),
         "style_outputs": lambda s: style_outputs(
             db_path, s["vehicle"], s["start"], s["end"], metrics[s["i"] % 4]
         ),
@@ -331,11 +334,11 @@ def main() -> None:
             f"synthetic fleet: {args.vehicles} vehicles x {args.days} days = {n:,} trips in {time.perf_counter() - t0:.1f} s ({db})"
         )
         rows = bench_callbacks(db, args.repeats)
-    print(f"\n| {'callback':<22} | calls | p50 [ms] | p95 [ms] | max [ms] |")
-    print(f"|{'-' * 24}|-------|----------|----------|----------|")
+    print(f"\n| {'callback':<30} | calls | p50 [ms] | p95 [ms] | max [ms] |")
+    print(f"|{'-' * 32}|-------|----------|----------|----------|")
     for r in rows:
         print(
-            f"| {r['callback']:<22} | {r['calls']:>5} | {r['p50_ms']:>8.1f} | {r['p95_ms']:>8.1f} | {r['max_ms']:>8.1f} |"
+            f"| {r['callback']:<30} | {r['calls']:>5} | {r['p50_ms']:>8.1f} | {r['p95_ms']:>8.1f} | {r['max_ms']:>8.1f} |"
         )
     worst = max(r["p95_ms"] for r in rows)
     print(f"\nworst p95 {worst:.0f} ms (budget 300 ms)")

@@ -30,6 +30,9 @@ METHOD = (
 )
 
 
+NO_TRIPS = "No trips with battery data and logged road surface shares match these filters."
+
+
 def layout(db_path):
     controls = [
         dcc.RadioItems(
@@ -77,22 +80,30 @@ def effects_summary(effects) -> str:
 
 def surface_outputs(db_path, vehicle_id, start, end, grouping="surface"):
     """Distribution figure, surface-effects figure, condition-effects figure and a summary line for one filter state."""
+    return (distribution_outputs(db_path, vehicle_id, start, end, grouping), *effects_outputs(db_path, vehicle_id, start, end))
+
+
+def distribution_outputs(db_path, vehicle_id, start, end, grouping="surface"):
+    """The raw distribution figure per main surface or road condition (its own callback: the grouping changes only it)."""
     if not base.database_ready(db_path):
-        return (
-            figures.empty_figure(NO_DATABASE),
-            figures.empty_figure(NO_DATABASE),
-            figures.empty_figure(NO_DATABASE),
-            NO_DATABASE,
-        )
+        return figures.empty_figure(NO_DATABASE)
     if grouping not in ("surface", "condition"):
         raise ValueError(f"unknown grouping {grouping!r}")
-    params = base.page_filters(vehicle_id, start, end)
     with base.session(db_path) as con:
-        quantiles = queries.distribution(con, params)
-        trips = queries.trips(con, params)
+        quantiles = queries.distribution(con, base.page_filters(vehicle_id, start, end))
+    if quantiles.height == 0:
+        return figures.empty_figure(NO_TRIPS)
+    return figures.distribution(quantiles, grouping)
+
+
+def effects_outputs(db_path, vehicle_id, start, end):
+    """Surface-effects figure, condition-effects figure and the summary line (raw vs normalised regression)."""
+    if not base.database_ready(db_path):
+        return figures.empty_figure(NO_DATABASE), figures.empty_figure(NO_DATABASE), NO_DATABASE
+    with base.session(db_path) as con:
+        trips = queries.trips(con, base.page_filters(vehicle_id, start, end))
     if trips.height == 0:
-        msg = "No trips with battery data and logged road surface shares match these filters."
-        return figures.empty_figure(msg), figures.empty_figure(msg), figures.empty_figure(msg), msg
+        return figures.empty_figure(NO_TRIPS), figures.empty_figure(NO_TRIPS), NO_TRIPS
     effects = surface_effects(
         trips["kwh_per_100km"].to_numpy(),
         trips.select(f"share_{s}_pct" for s in ROAD_SURFACES).to_numpy(),
@@ -103,24 +114,27 @@ def surface_outputs(db_path, vehicle_id, start, end, grouping="surface"):
         trips["distance_km"].to_numpy(),
         trips["pke_mps2"].to_numpy(),
     )
-    return (
-        figures.distribution(quantiles, grouping),
-        figures.effects_figure(effects, "surface"),
-        figures.effects_figure(effects, "condition"),
-        effects_summary(effects),
-    )
+    return figures.effects_figure(effects, "surface"), figures.effects_figure(effects, "condition"), effects_summary(effects)
 
 
 def register_callbacks(app, db_path):
     @app.callback(
         Output(ids.SURFACE_DISTRIBUTION, "figure"),
+        Input(ids.SURFACE_VEHICLE, "value"),
+        Input(ids.SURFACE_DATES, "start_date"),
+        Input(ids.SURFACE_DATES, "end_date"),
+        Input(ids.SURFACE_GROUPING, "value"),
+    )
+    def _distribution(vehicle_id, start, end, grouping):
+        return distribution_outputs(db_path, vehicle_id, start, end, grouping)
+
+    @app.callback(
         Output(ids.SURFACE_EFFECTS, "figure"),
         Output(ids.SURFACE_CONDITIONS, "figure"),
         Output(ids.SURFACE_SUMMARY, "children"),
         Input(ids.SURFACE_VEHICLE, "value"),
         Input(ids.SURFACE_DATES, "start_date"),
         Input(ids.SURFACE_DATES, "end_date"),
-        Input(ids.SURFACE_GROUPING, "value"),
     )
-    def _update(vehicle_id, start, end, grouping):
-        return surface_outputs(db_path, vehicle_id, start, end, grouping)
+    def _effects(vehicle_id, start, end):
+        return effects_outputs(db_path, vehicle_id, start, end)

@@ -27,7 +27,7 @@ BAND_OPTIONS = [
 BIN_WIDTH_C = 2.0
 
 METHOD = (
-    "Curve: ordinary least squares (statsmodels) of each trip's kWh/100 km on a restricted cubic spline of its mean "
+    "Curve: ordinary least squares (checked against statsmodels in the tests) of each trip's kWh/100 km on a restricted cubic spline of its mean "
     "ambient temperature (5 knots at the 5/27.5/50/72.5/95 % quantiles, linear beyond the outer knots; Harrell 2015, "
     "sec. 2.4.5). With 'adjust for mean speed' the speed and its square enter too, and the curve is that of a trip at the "
     "selection's mean speed, so slower winter driving does not bend it. The band of the mean says where the average "

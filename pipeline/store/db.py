@@ -32,6 +32,7 @@ import itertools
 import logging
 import os
 import shutil
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -207,33 +208,93 @@ def connect_readonly(
     *,
     lock_down: bool = False,
     memory_limit: str | None = None,
-) -> duckdb.DuckDBPyConnection:
-    """A fresh in-memory connection with the published database attached READ_ONLY and in use.
+):
+    """A connection with the published database attached READ_ONLY and in use; ``close()`` it after the request.
 
-    A temporary ``samples`` view is created from the database's actual
-    location, so a moved database still finds its Parquet files. With
-    ``lock_down`` the connection cannot reach any file outside the database
-    and its samples (``enable_external_access = false``), for untrusted SQL.
+    Temporary Parquet-backed views (``samples``, ...) are created from the
+    database's actual location, so a moved database still finds its files.
+    With ``lock_down`` the connection cannot reach any file outside the
+    database and its Parquet folders (``enable_external_access = false``,
+    configuration locked), for untrusted SQL; such connections are cursors on
+    a locked-down in-memory instance kept per database (``_LockedInstances``),
+    because creating a DuckDB instance costs ~20 ms of a dashboard callback's
+    300 ms and a cursor ~0.1 ms. Each request still attaches the file anew
+    (and detaches it on close), so it sees the latest published state.
     """
     db_path = Path(db_path).resolve()
     if not db_path.exists():
         raise FileNotFoundError(f"{db_path}: no such database (run `evpipe ingest SOURCE --db {db_path}` first)")
+    alias = f"evpipe_{os.getpid()}_{next(_alias_counter)}"
+    if lock_down:
+        con = _LOCKED.instance(db_path, memory_limit).cursor()
+    else:
+        con = duckdb.connect(":memory:")
+        con.execute("set TimeZone = 'UTC'")
+        if memory_limit:
+            con.execute(f"set memory_limit = '{memory_limit}'")
+    try:
+        con.execute(f"attach '{str(db_path).replace(chr(39), chr(39) * 2)}' as {alias} (read_only)")
+        con.execute(f"use {alias}")
+        for name in PARQUET_VIEWS:
+            con.execute(parquet_view_sql(name, db_path, view_kind="temp"))
+    except BaseException:
+        con.close()
+        raise
+    return _Attached(con, alias) if lock_down else con
+
+
+class _Attached:
+    """A cursor on a shared instance that detaches its database when closed (else the instance keeps the file open)."""
+
+    def __init__(self, cursor: duckdb.DuckDBPyConnection, alias: str):
+        self._cursor, self._alias = cursor, alias
+
+    def __getattr__(self, name):
+        return getattr(self._cursor, name)
+
+    def close(self) -> None:
+        try:
+            self._cursor.execute("use memory")
+            self._cursor.execute(f"detach {self._alias}")
+        except duckdb.Error:
+            pass
+        finally:
+            self._cursor.close()
+
+
+class _LockedInstances:
+    """One locked-down in-memory DuckDB instance per (database, memory limit), created on first use."""
+
+    MAX = 16
+
+    def __init__(self):
+        self._by_key: dict[tuple[str, str | None], duckdb.DuckDBPyConnection] = {}
+        self._lock = threading.Lock()
+
+    def instance(self, db_path: Path, memory_limit: str | None) -> duckdb.DuckDBPyConnection:
+        key = (str(db_path), memory_limit)
+        with self._lock:
+            inst = self._by_key.get(key)
+            if inst is None:
+                if len(self._by_key) >= self.MAX:  # many databases (tests): forget the oldest; its open cursors keep it alive
+                    self._by_key.pop(next(iter(self._by_key)))
+                inst = self._by_key[key] = _locked_instance(db_path, memory_limit)
+            return inst
+
+
+def _locked_instance(db_path: Path, memory_limit: str | None) -> duckdb.DuckDBPyConnection:
+    from pipeline.store.paths import predictions_dir
+
     con = duckdb.connect(":memory:")
     con.execute("set TimeZone = 'UTC'")
-    alias = f"evpipe_{os.getpid()}_{next(_alias_counter)}"
-    folder = samples_dir(db_path)
-    if lock_down:
-        con.execute("set allowed_paths = ?", [[str(db_path)]])
-        from pipeline.store.paths import predictions_dir
-
-        con.execute("set allowed_directories = ?", [[str(folder) + "/", str(predictions_dir(db_path)) + "/"]])
+    # the file itself (and the WAL name DuckDB checks for) and its Parquet folders, nothing else
+    con.execute("set allowed_paths = ?", [[str(db_path), str(db_path) + ".wal"]])
+    con.execute("set allowed_directories = ?", [[str(samples_dir(db_path)) + "/", str(predictions_dir(db_path)) + "/"]])
     if memory_limit:
         con.execute(f"set memory_limit = '{memory_limit}'")
-    con.execute(f"attach '{str(db_path).replace(chr(39), chr(39) * 2)}' as {alias} (read_only)")
-    con.execute(f"use {alias}")
-    for name in PARQUET_VIEWS:
-        con.execute(parquet_view_sql(name, db_path, view_kind="temp"))
-    if lock_down:
-        con.execute("set enable_external_access = false")
-        con.execute("set lock_configuration = true")
+    con.execute("set enable_external_access = false")
+    con.execute("set lock_configuration = true")
     return con
+
+
+_LOCKED = _LockedInstances()

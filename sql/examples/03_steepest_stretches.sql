@@ -7,5 +7,5 @@ with minutes as (
 )
 select vehicle_id, trip_id, minute, round(grade_pct, 1) as grade_pct, round(speed_kmh) as speed_kmh, round(power_kw, 1) as power_kw
 from minutes
-order by grade_pct desc
+order by grade_pct desc, vehicle_id, trip_id, minute
 limit 5
