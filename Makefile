@@ -7,7 +7,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench bench-dashboard browser clean sample-data bench-fit bench-diagnosis
+.PHONY: setup demo test lint format bench bench-dashboard browser clean sample-data bench-fit bench-diagnosis bench-diagnosis-speed bench-real-aux
 
 setup: $(STAMP)
 
@@ -58,6 +58,12 @@ bench-dashboard: setup
 
 bench-fit: setup
 	$(PY) -m benchmarks.bench_fit --samples 1000000
+
+bench-diagnosis-speed: setup
+	$(PY) -m benchmarks.bench_diagnosis_speed
+
+bench-real-aux: setup
+	$(PY) -m benchmarks.bench_real_hidden_aux
 
 bench-diagnosis: setup
 	$(PY) -m benchmarks.bench_diagnosis --seeds 1 2 3

@@ -51,8 +51,20 @@ def markdown_summary(d) -> str:
     b, f = d.baseline, d.final
     lines.append(f"{d.n_trips} trips. Baseline on held-out trips: trip-energy MAPE {b['trip_energy_mape_pct']:.2f} %, power RMSE {b['power_rmse_w']:.0f} W.")
     lines.append("")
-    if not d.findings:
+    if not d.findings and not d.near_misses:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
+    elif not d.findings:
+        lines.append(
+            "**No finding is established**: some effects improve the held-out fit by more than their nulls do, but not consistently enough "
+            "across trips to be accepted; more trips would decide. Closest candidates:"
+        )
+    for m in d.near_misses:
+        lines.append(
+            f"- `{m['effect']}` (not accepted): held-out gain {m['improvement_pct']:.1f} % against {m['null_improvement_pct']:.1f} % for its null; "
+            f"{m['why_not']}" + (f"; parameters if it were: {json.dumps(m['parameters_if_accepted'])}" if m["parameters_if_accepted"] else "")
+        )
+    if d.near_misses:
+        lines.append("")
     for x in d.findings:
         lines += [
             f"## {x.rank}. `{x.effect}`",

@@ -72,6 +72,9 @@ class Diagnosis:
     trip_rows: list[dict]
     unexplained: dict | None = None
     sample_power: pl.DataFrame | None = None  # vehicle_id, trip_id, sample_index, power_diagnosed_w [W]
+    # Candidates of the last selection round that beat their null on held-out error but
+    # failed the acceptance rule (too few or too inconsistent trips): what they would say.
+    near_misses: list[dict] = field(default_factory=list)
 
 
 def _load(db_path: Path):
@@ -278,6 +281,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     findings: list[Finding] = []
     accepted: list[tuple] = []  # (term, threshold, group)
     remaining = list(TERMS)
+    results, eligible, n_active_trips = [], [], {}
     for _step in range(MAX_FINDINGS):
         results = []
         sc_halves = sel.score(current, blocks, "halves", n_trips)
@@ -299,6 +303,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
             active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
             pval = sel.p_value(before, after, active_trips)
+            n_active_trips[term.effect] = int((active_trips & (fold_t >= 0)).sum())
             results.append((term, th, grp, after, gain, gain_null, pval))
             log.info("%-24s gain %6.2f %%  null %6.2f %%  p %.1e  threshold %s", term.effect, gain, gain_null, pval, th)
         eligible = [r for r in results if sel.accepted(r[4], r[5], r[6], per_trip=r[0].per_trip)]
@@ -372,6 +377,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 coef_ci[id(gg)] = ci[offsets[i] : offsets[i + 1]]
         except Exception as exc:  # an ill-conditioned design leaves the intervals out, not the finding
             log.warning("no coefficient intervals: %s", exc)
+
+    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, vp, n_active_trips)
 
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
@@ -474,6 +481,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     return Diagnosis(
         dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not findings else findings[0].before, findings=findings,
         final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
+        near_misses=near_misses,
     )
 
 
@@ -507,6 +515,35 @@ def _scheme(groups) -> str:
     """Held-out scheme for a model: folds by trip, or alternating halves of every trip when the
     model has per-trip unknowns (payload, wind), which no fit can know for an unseen trip."""
     return "halves" if any(g.per_trip for g in groups) else "folds"
+
+
+def _near_misses(results, current, rows, blocks, vp, n_active: dict, top: int = 3) -> list[dict]:
+    """The last round's candidates that beat their null but failed the acceptance rule, best first.
+
+    Small data sets (a handful of trips) cannot reach the trip-level
+    significance the rule asks for however large the gain; the report then
+    says which effects came closest, why they were not accepted and what
+    their parameters would be, instead of either guessing or staying silent.
+    """
+    out = []
+    for term, th, grp, _after, gain, gain_null, pval in sorted(results, key=lambda r: r[4], reverse=True):
+        null = max(gain_null, 0.0)
+        if gain - null <= sel.MIN_MARGIN_PCT:
+            continue
+        reasons = []
+        if pval >= sel.MAX_P:
+            reasons.append(f"p = {pval:.2g} over the {n_active.get(term.effect, 0)} battery trips where it acts (needs < {sel.MAX_P:g})")
+        if not term.per_trip and gain <= sel.NULL_FACTOR * null:
+            reasons.append(f"its held-out gain is not {sel.NULL_FACTOR:g} x its null's")
+        params_ = {}
+        if not term.per_trip and rows.size:
+            coef = sel.fit_groups([*current, grp], rows, blocks)[-grp.X.shape[1] :]
+            ctx = {"aux_w": float(np.mean([p.auxiliary_power_w for p in vp.values()])), "cr": float(np.mean([p.rolling_coefficient for p in vp.values()]))}
+            params_ = _round(term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx))
+        out.append({"effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"), "why_not": "; ".join(reasons) or "not accepted", "parameters_if_accepted": params_})
+        if len(out) >= top:
+            break
+    return out
 
 
 def _round(d: dict) -> dict:
