@@ -517,6 +517,9 @@ def _scheme(groups) -> str:
     return "halves" if any(g.per_trip for g in groups) else "folds"
 
 
+FEW_TRIPS = 10  # below this many trips a near miss is reported whatever its p
+
+
 def _near_misses(results, current, rows, blocks, vp, n_active: dict, top: int = 3) -> list[dict]:
     """The last round's candidates that beat their null but failed the acceptance rule, best first.
 
@@ -528,13 +531,13 @@ def _near_misses(results, current, rows, blocks, vp, n_active: dict, top: int = 
     out = []
     for term, th, grp, _after, gain, gain_null, pval in sorted(results, key=lambda r: r[4], reverse=True):
         null = max(gain_null, 0.0)
-        if gain - null <= sel.MIN_MARGIN_PCT:
+        n_trips_acting = n_active.get(term.effect, 0)
+        # listed only where more trips could decide: few trips, or nearly significant already
+        if gain - null <= sel.MIN_MARGIN_PCT or gain <= sel.NULL_FACTOR * null or not (n_trips_acting < FEW_TRIPS or pval < 0.05):
             continue
         reasons = []
         if pval >= sel.MAX_P:
-            reasons.append(f"p = {pval:.2g} over the {n_active.get(term.effect, 0)} battery trips where it acts (needs < {sel.MAX_P:g})")
-        if not term.per_trip and gain <= sel.NULL_FACTOR * null:
-            reasons.append(f"its held-out gain is not {sel.NULL_FACTOR:g} x its null's")
+            reasons.append(f"p = {pval:.2g} over the {n_trips_acting} battery trips where it acts (needs < {sel.MAX_P:g})")
         params_ = {}
         if not term.per_trip and rows.size:
             coef = sel.fit_groups([*current, grp], rows, blocks)[-grp.X.shape[1] :]
