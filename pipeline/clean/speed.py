@@ -8,6 +8,8 @@ lag, and acceleration is derived from it.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import signal
 
@@ -84,7 +86,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0."""
     v = np.asarray(speed_kmh, dtype=float) / 3.6
     fc = lowpass_cutoff_hz(sample_rate_hz)
-    sos = signal.butter(FILTER_ORDER, fc, btype="low", fs=sample_rate_hz, output="sos")
+    sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
     out = v.copy()
     n_filtered = 0
     for a, b in _segments(segment_id):
@@ -102,6 +104,20 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
         f"Butterworth order {FILTER_ORDER}, cut-off {fc:.2f} Hz at {sample_rate_hz:.2f} Hz, forward-backward (zero phase), per segment",
     )
     return out, event
+
+
+def _butter_lowpass_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:
+    """``scipy.signal.butter`` low-pass sections, designed once per (order, cut-off, rate).
+
+    Most trips of a fleet share a sample rate; the design is deterministic and
+    cost as much as filtering a trip. A copy, so no caller can alter the cached one.
+    """
+    return _butter_lowpass_sos_cached(order, cutoff_hz, sample_rate_hz).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _butter_lowpass_sos_cached(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:
+    return signal.butter(order, cutoff_hz, btype="low", fs=sample_rate_hz, output="sos")
 
 
 def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:

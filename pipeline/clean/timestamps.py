@@ -30,13 +30,15 @@ GAP_PERIODS = 5.0
 def sort_and_deduplicate(trip: pl.DataFrame) -> tuple[pl.DataFrame, list[CleaningEvent]]:
     """Sort by timestamp and drop duplicated samples. Needs ``timestamp``."""
     events: list[CleaningEvent] = []
-    ts = trip["timestamp"].dt.epoch("us").to_numpy()
+    ts = epoch_us(trip["timestamp"]).to_numpy()
     n_unsorted = int((np.diff(ts) < 0).sum()) if ts.size > 1 else 0
     if n_unsorted:
         trip = trip.sort("timestamp", maintain_order=True)
         events.append(
             CleaningEvent("timestamp_unsorted", "repaired", n_unsorted, f"{n_unsorted} rows arrived before an earlier timestamp; trip sorted by time")
         )
+    elif ts.size < 2 or bool((np.diff(ts) > 0).all()):
+        return trip, events  # strictly increasing timestamps: no row repeats one, nothing to drop
     n0 = trip.height
     trip = trip.unique(maintain_order=True)
     n_exact = n0 - trip.height
@@ -53,6 +55,13 @@ def sort_and_deduplicate(trip: pl.DataFrame) -> tuple[pl.DataFrame, list[Cleanin
             )
         )
     return trip, events
+
+
+def epoch_us(timestamp: pl.Series) -> pl.Series:
+    """Microseconds since 1970 (Int64); a cast for microsecond timestamps (the contract's), without a query."""
+    if isinstance(timestamp.dtype, pl.Datetime) and timestamp.dtype.time_unit == "us":
+        return timestamp.cast(pl.Int64)
+    return timestamp.dt.epoch("us")
 
 
 def median_period_s(t_s: np.ndarray) -> float:

@@ -15,6 +15,7 @@ import polars as pl
 
 from pipeline.clean import battery, gps, pedals, speed, timestamps
 from pipeline.clean.events import CleaningEvent
+from pipeline.clean.util import with_series
 from pipeline.derive.kinematics import acceleration_mps2, integration_steps_s
 
 
@@ -38,8 +39,25 @@ class TripRejected(Exception):
 MIN_SAMPLES = 10
 
 
-def _col(frame: pl.DataFrame, name: str) -> np.ndarray:
-    return frame[name].cast(pl.Float64).fill_null(np.nan).to_numpy().copy()
+MEASURED = (
+    "speed_kmh", "throttle_pct", "brake_pct", "latitude_deg", "longitude_deg", "altitude_m",
+    "battery_voltage_v", "battery_current_a", "soc_pct", "ambient_temp_c",
+)  # fmt: skip
+
+
+def _columns(frame: pl.DataFrame) -> dict[str, pl.Series]:
+    """The measured channels as float64 with NaN for null, and ``t_us`` (timestamp, us).
+
+    Columns already float64 without a null are read as they are; the others
+    are cast and filled in one query.
+    """
+    direct = [c for c in MEASURED if frame[c].dtype == pl.Float64 and frame[c].null_count() == 0]
+    cols = {c: frame[c] for c in direct}
+    rest = [c for c in MEASURED if c not in cols]
+    if rest:
+        cols.update(frame.select(pl.col(rest).cast(pl.Float64).fill_null(np.nan)).to_dict())
+    cols["t_us"] = timestamps.epoch_us(frame["timestamp"])
+    return cols
 
 
 def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
@@ -48,50 +66,55 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     events += ev
     if trip.height < MIN_SAMPLES:
         raise TripRejected("trip_too_short", f"{trip.height} samples after de-duplication (need {MIN_SAMPLES})")
+    cols = _columns(trip)
 
-    t_us = trip["timestamp"].dt.epoch("us").to_numpy()
+    def _col(name: str) -> np.ndarray:
+        return cols[name].to_numpy().copy()  # a fresh writable array per use
+
+    t_us = cols["t_us"].to_numpy()
     t_s = (t_us - t_us[0]) / 1e6
     segment_id, ev, _ = timestamps.segment_gaps(t_s)
     events += ev
     period = timestamps.median_period_s(t_s)
     rate_hz = 1.0 / period
 
-    v_kmh, v_repaired, ev = speed.repair_speed(_col(trip, "speed_kmh"), t_s, period)
+    v_kmh, v_repaired, ev = speed.repair_speed(_col("speed_kmh"), t_s, period)
     events += ev
     v_mps, ev = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz)
     events.append(ev)
     dt_s = integration_steps_s(t_s, segment_id)
     accel = acceleration_mps2(v_mps, t_s, segment_id)
 
-    thr, brk, conflict, ev = pedals.neutralise_pedal_overlap(_col(trip, "throttle_pct"), _col(trip, "brake_pct"), t_s)
+    thr, brk, conflict, ev = pedals.neutralise_pedal_overlap(_col("throttle_pct"), _col("brake_pct"), t_s)
     events += ev
 
-    lat, lon, gps_filled, ev = gps.clean_positions(_col(trip, "latitude_deg"), _col(trip, "longitude_deg"), t_s)
+    lat, lon, gps_filled, ev = gps.clean_positions(_col("latitude_deg"), _col("longitude_deg"), t_s)
     events += ev
-    alt, alt_repaired, ev = gps.clean_altitude(_col(trip, "altitude_m"), period)
+    alt, alt_repaired, ev = gps.clean_altitude(_col("altitude_m"), period)
     events += ev
 
-    u, i = _col(trip, "battery_voltage_v"), _col(trip, "battery_current_a")
+    u, i = _col("battery_voltage_v"), _col("battery_current_a")
     has_battery = battery.has_battery_channels(u, i)
     batt_repaired = np.zeros(trip.height, bool)
     if has_battery:
         u, i, batt_repaired, ev = battery.clean_voltage_current(u, i, t_s, period)
         events += ev
-        i, ev = battery.check_current_sign(i, v_mps, accel, _col(trip, "soc_pct"), dt_s)
+        i, ev = battery.check_current_sign(i, v_mps, accel, _col("soc_pct"), dt_s)
         events += ev
     else:
         u[:] = np.nan
         i[:] = np.nan
-    soc, ev = battery.clean_soc(_col(trip, "soc_pct"), i if has_battery else None, dt_s)
+    soc, ev = battery.clean_soc(_col("soc_pct"), i if has_battery else None, dt_s)
     events += ev
-    temp, ev = battery.clean_temperature(_col(trip, "ambient_temp_c"), t_s)
+    temp, ev = battery.clean_temperature(_col("ambient_temp_c"), t_s)
     events += ev
 
     def nullable(x):
-        return pl.Series(x).fill_nan(None)
+        return pl.Series(x, nan_to_null=True)  # NaN -> null, as fill_nan(None), without a query
 
-    frame = trip.with_columns(
-        sample_index=pl.int_range(0, trip.height, dtype=pl.Int32),
+    frame = with_series(
+        trip,
+        sample_index=pl.Series(np.arange(trip.height, dtype=np.int32)),
         segment_id=pl.Series(segment_id, dtype=pl.Int16),
         elapsed_s=pl.Series(t_s),
         dt_s=pl.Series(dt_s),

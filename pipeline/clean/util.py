@@ -3,6 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
+import polars as pl
+
+
+def with_series(frame: pl.DataFrame, **columns: pl.Series) -> pl.DataFrame:
+    """``frame.with_columns(name=series, ...)`` for ready-made series, without running a query.
+
+    A column of ``frame`` that is named keeps its place and takes the new
+    values; the others are appended in the order given. Each series must have
+    ``frame.height`` values.
+    """
+    out = [columns.pop(c).alias(c) if c in columns else frame[c] for c in frame.columns]
+    out += [s.alias(c) for c, s in columns.items()]
+    return pl.DataFrame(out)
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:

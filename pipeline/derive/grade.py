@@ -7,8 +7,9 @@ not turn its altitude noise into a hill. So:
    samples at one place are averaged, with their weight capped, because GPS
    altitude noise at a standstill is correlated in time, not independent;
 2. a cubic smoothing spline over distance (``scipy.interpolate.
-   make_smoothing_spline``) is fitted to the bins; missing or removed fixes
-   are simply absent, so the spline bridges them;
+   make_smoothing_spline``, computed by ``pipeline.derive.spline`` without
+   SciPy's per-point loop, to the same bits) is fitted to the bins; missing
+   or removed fixes are simply absent, so the spline bridges them;
 3. its smoothness follows the measured noise: the altitude noise is estimated
    from the spread of consecutive moving samples (a robust MAD), and the
    penalty is set so the spline's equivalent smoothing length is
@@ -29,7 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
+
+from pipeline.derive.spline import smoothing_spline
 
 GRID_STEP_M = 5.0
 SMOOTH_LENGTH_M = 80.0
@@ -120,7 +122,7 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray) -> Grade
         # Penalty lam ~ L^4 * density / 3 gives an equivalent kernel of about L metres;
         # noise enters squared (variance), so L grows as sqrt(noise).
         lam = SMOOTH_LENGTH_M**4 * density * (noise / REFERENCE_NOISE_M) ** 2 / 3.0
-        spline = make_smoothing_spline(x, y, w=w, lam=lam)
+        spline = smoothing_spline(x, y, w, lam)
         z_s = spline(d)
         g = np.clip(100.0 * spline.derivative()(d), -MAX_GRADE_PCT, MAX_GRADE_PCT)
         grid = np.arange(d[0], d[-1] + GRID_STEP_M, GRID_STEP_M)

@@ -12,10 +12,11 @@ import numpy as np
 import polars as pl
 
 from pipeline.clean.events import CleaningEvent
+from pipeline.clean.util import with_series
 from pipeline.derive.grade import GradeResult, grade_by_segment
 from pipeline.derive.kinematics import distance_m, heading_deg
 from pipeline.derive.style import style_metrics
-from pipeline.schema import ROAD_CONDITIONS, ROAD_SURFACES
+from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
 
 
 @dataclass(frozen=True)
@@ -25,13 +26,18 @@ class DerivedTrip:
     events: list[CleaningEvent]
 
 
+def _float_nan(col: pl.Series) -> np.ndarray:
+    """A Float64 column as an array with NaN for null (``fill_null(nan)``; without a query when it has no null)."""
+    return col.to_numpy() if col.null_count() == 0 else col.fill_null(np.nan).to_numpy()
+
+
 def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     v = frame["speed_mps"].to_numpy()
     dt = frame["dt_s"].to_numpy()
     d = distance_m(v, dt)
-    lat = frame["latitude_deg"].fill_null(np.nan).to_numpy()
-    lon = frame["longitude_deg"].fill_null(np.nan).to_numpy()
-    alt = frame["altitude_m"].fill_null(np.nan).to_numpy()
+    lat = _float_nan(frame["latitude_deg"])
+    lon = _float_nan(frame["longitude_deg"])
+    alt = _float_nan(frame["altitude_m"])
     g = grade_by_segment(d, alt, frame["segment_id"].to_numpy())
     events = []
     if not g.available:
@@ -40,13 +46,14 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         events.append(
             CleaningEvent("altitude_gap_bridged", "repaired", g.n_bridged, "missing or removed altitude bridged linearly over distance before smoothing")
         )
-    power = (frame["battery_voltage_v"] * frame["battery_current_a"]).alias("battery_power_w")
-    out = frame.with_columns(
+    # NaN -> null on construction (nan_to_null), as fill_nan(None) did, without a query each.
+    out = with_series(
+        frame,
         distance_m=pl.Series(d),
-        heading_deg=pl.Series(heading_deg(lat, lon, d)).fill_nan(None),
-        altitude_smooth_m=pl.Series(g.altitude_smooth_m).fill_nan(None),
+        heading_deg=pl.Series(heading_deg(lat, lon, d), nan_to_null=True),
+        altitude_smooth_m=pl.Series(g.altitude_smooth_m, nan_to_null=True),
         grade_pct=pl.Series(g.grade_pct),
-        battery_power_w=power,
+        battery_power_w=frame["battery_voltage_v"] * frame["battery_current_a"],
     )
     return DerivedTrip(out, g, events)
 
@@ -54,11 +61,36 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
 def _share_by_distance(frame: pl.DataFrame, column: str, levels: tuple[str, ...], step_m: np.ndarray) -> dict[str, float | None]:
     values = frame[column]
     total = float(step_m.sum())
-    known = values.is_not_null().to_numpy()
-    if total <= 0 or not known.any():
+    if total <= 0 or values.null_count() == values.len():
         return {f"share_{lvl}_pct": None for lvl in levels}
+    if values.null_count() == 0:  # compared in polars: a bool mask per level, no Python strings
+        return {f"share_{lvl}_pct": 100.0 * float(step_m[(values == lvl).to_numpy()].sum()) / total for lvl in levels}
     vals = values.to_numpy()
     return {f"share_{lvl}_pct": 100.0 * float(step_m[vals == lvl].sum()) / total for lvl in levels}
+
+
+def _first_last(col: pl.Series) -> tuple:
+    """First and last non-null value (None for a column of nulls); ``drop_nulls().head(1).item()``."""
+    if col.null_count() == 0:
+        return col[0], col[-1]
+    known = col.drop_nulls()
+    return (known[0], known[-1]) if known.len() else (None, None)
+
+
+def _most_common(col: pl.Series, levels: tuple[str, ...]):
+    """Most frequent non-null value, the first in sort order on a tie; None for a column of nulls.
+
+    ``drop_nulls().mode().sort().head(1).item()``, counted level by level when
+    every value is one of ``levels`` (as the reader leaves a categorical column).
+    """
+    n_known = col.len() - col.null_count()
+    if n_known == 0:
+        return None
+    counts = {lvl: int((col == lvl).sum()) for lvl in levels}
+    if sum(counts.values()) != n_known:
+        return col.drop_nulls().mode().sort().head(1).item()
+    top = max(counts.values())
+    return min(lvl for lvl, n in counts.items() if n == top)
 
 
 def summarise_trip(derived: DerivedTrip, has_battery_data: bool, sample_rate_hz: float) -> dict:
@@ -68,11 +100,16 @@ def summarise_trip(derived: DerivedTrip, has_battery_data: bool, sample_rate_hz:
     dt = f["dt_s"].to_numpy()
     step_m = v * dt
     distance_km = float(f["distance_m"][-1]) / 1000.0
-    energy_kwh = float((f["battery_power_w"].fill_null(0.0).to_numpy() * dt).sum()) / 3.6e6 if has_battery_data else None
-    temp = f["ambient_temp_c"].fill_null(np.nan).to_numpy()
+    power = f["battery_power_w"]
+    power_w = power.to_numpy() if power.null_count() == 0 else power.fill_null(0.0).to_numpy()
+    energy_kwh = float((power_w * dt).sum()) / 3.6e6 if has_battery_data else None
+    temp = _float_nan(f["ambient_temp_c"])
     tw = np.isfinite(temp) & (dt > 0)
     ts = f["timestamp"]
     seg = f["segment_id"].to_numpy()
+    soc_first, soc_last = _first_last(f["soc_pct"])
+    mode = _most_common(f["drive_mode"], DRIVE_MODES)
+    aux = f["aux_power_w"]
     row = {
         "start_time": ts[0],
         "end_time": ts[-1],
@@ -92,11 +129,11 @@ def summarise_trip(derived: DerivedTrip, has_battery_data: bool, sample_rate_hz:
         "elevation_loss_m": derived.grade.elevation_loss_m,
         "net_elevation_m": derived.grade.elevation_gain_m - derived.grade.elevation_loss_m,
         "grade_available": derived.grade.available,
-        "gps_available": bool(f["latitude_deg"].is_not_null().any()),
-        "soc_start_pct": f["soc_pct"].drop_nulls().head(1).item() if f["soc_pct"].drop_nulls().len() else None,
-        "soc_end_pct": f["soc_pct"].drop_nulls().tail(1).item() if f["soc_pct"].drop_nulls().len() else None,
-        "drive_mode": f["drive_mode"].drop_nulls().mode().sort().head(1).item() if f["drive_mode"].drop_nulls().len() else None,
-        "aux_power_mean_w": float(f["aux_power_w"].mean()) if f["aux_power_w"].drop_nulls().len() else None,
+        "gps_available": f["latitude_deg"].null_count() < f.height,
+        "soc_start_pct": soc_first,
+        "soc_end_pct": soc_last,
+        "drive_mode": mode,
+        "aux_power_mean_w": float(aux.mean()) if aux.null_count() < aux.len() else None,
     }
     row.update(_share_by_distance(f, "road_surface", ROAD_SURFACES, step_m))
     row.update(_share_by_distance(f, "road_condition", ROAD_CONDITIONS, step_m))

@@ -18,16 +18,39 @@ def trip_content_hash(trip: pl.DataFrame) -> str:
     not count: they are not part of what the pipeline uses.
     """
     h = hashlib.blake2b(digest_size=16)
-    ordered = trip.select(list(CONTRACT_SAMPLE_COLUMNS)).sort("timestamp", maintain_order=True)
+    ts = trip["timestamp"]
+    # A stable sort leaves rows already in time order (no nulls) where they are.
+    in_order = ts.null_count() == 0 and ts.is_sorted()
+    ordered = trip if in_order else trip.select(list(CONTRACT_SAMPLE_COLUMNS)).sort("timestamp", maintain_order=True)
+    # Bytes per column, all in two queries: text as its values joined by \x1f
+    # (null as \x00) in UTF-8, the timestamp as int64 microseconds (null -1),
+    # numbers as float64 (null NaN). These are the bytes the hash has always
+    # been fed (stored hashes identify trips across runs): polars joins the
+    # values' UTF-8 bytes as ``"\x1f".join(...).encode()`` does.
+    text = [n for n, t in CONTRACT_SAMPLE_COLUMNS.items() if t == pl.String()]
+    joined = ordered.select(pl.col(text).fill_null("\x00").str.join("\x1f")).row(0) if ordered.height else ("",) * len(text)
+    # Columns already int64 us / float64 without a null are read as they are; the others in one query.
+    numbers: dict[str, pl.Series] = {}
+    ts = ordered["timestamp"]
+    if ts.null_count() == 0 and isinstance(ts.dtype, pl.Datetime) and ts.dtype.time_unit == "us":
+        numbers["timestamp"] = ts.cast(pl.Int64)
+    floats = [n for n, t in CONTRACT_SAMPLE_COLUMNS.items() if n != "timestamp" and t != pl.String()]
+    numbers |= {n: ordered[n] for n in floats if ordered[n].dtype == pl.Float64 and ordered[n].null_count() == 0}
+    rest = [
+        *([] if "timestamp" in numbers else [pl.col("timestamp").dt.epoch("us").fill_null(-1)]),
+        *(pl.col(n).fill_null(np.nan) for n in floats if n not in numbers),
+    ]
+    if rest:
+        numbers |= ordered.select(rest).to_dict()
+    text_bytes = dict(zip(text, joined, strict=True))
     for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
-        col = ordered[name]
         h.update(name.encode())
         if dtype == pl.String():
-            h.update("\x1f".join("\x00" if v is None else v for v in col.to_list()).encode())
+            h.update(text_bytes[name].encode())
         elif name == "timestamp":
-            h.update(col.dt.epoch("us").fill_null(-1).to_numpy().astype(np.int64).tobytes())
+            h.update(numbers[name].to_numpy().astype(np.int64).tobytes())
         else:
-            h.update(col.fill_null(np.nan).to_numpy().astype(np.float64).tobytes())
+            h.update(numbers[name].to_numpy().astype(np.float64).tobytes())
     return h.hexdigest()
 
 

@@ -133,7 +133,7 @@ def _read_raw(path: Path) -> pl.DataFrame:
             truncate_ragged_lines=True,
             encoding="utf8-lossy",
         )
-    except Exception as exc:  # polars raises several types for broken files
+    except (Exception, pl.exceptions.PanicException) as exc:  # polars raises several types for broken files, and panics on some
         raise QuarantineError(path, "file_unreadable", f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
 
@@ -152,6 +152,8 @@ def _parse_timestamp(col: pl.Series) -> tuple[pl.Series, int]:
         return pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC")), 0
     col = _as_text(col).str.strip_chars()
     aware = _first_parse(col, ISO_FORMATS_AWARE, aware=True)
+    if aware.null_count() == col.null_count():  # aware is null only where col is (see _first_parse)
+        return aware.alias("timestamp"), 0  # every value had an offset: none is read as naive
     naive = _first_parse(col, ISO_FORMATS_NAIVE, aware=False)
     use_naive = aware.is_null() & naive.is_not_null()
     n_naive = int(use_naive.sum())
@@ -160,11 +162,15 @@ def _parse_timestamp(col: pl.Series) -> tuple[pl.Series, int]:
 
 
 def _first_parse(col: pl.Series, formats: tuple[str, ...], aware: bool) -> pl.Series:
-    """Each value parsed by the first format that fits, then by inference; null when none does."""
+    """Each value parsed by the first format that fits, then by inference; null when none does.
+
+    ``out`` is null wherever ``col`` is (a null parses to null), so the values
+    still to parse are ``out.null_count() - col.null_count()``.
+    """
     out = pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC"))
+    first = True
     for fmt in (*formats, None):
-        todo = out.is_null() & col.is_not_null()
-        if not todo.any():
+        if out.null_count() == col.null_count():
             break
         try:
             if aware:
@@ -175,6 +181,10 @@ def _first_parse(col: pl.Series, formats: tuple[str, ...], aware: bool) -> pl.Se
             continue  # inference found no format for these values: they stay unparsed
         if aware and got.dtype.time_zone is None:  # inference chose a naive format
             continue
+        if first:  # nothing parsed yet: the result is what this format gives
+            out, first = got.alias("timestamp"), False
+            continue
+        todo = out.is_null() & col.is_not_null()
         out = pl.select(pl.when(todo).then(got).otherwise(out)).to_series().alias("timestamp")
     return out
 
@@ -232,11 +242,33 @@ def _normalise_names(raw: pl.DataFrame, path: Path) -> pl.DataFrame:
     return raw.rename({c: n for c, n in zip(raw.columns, cleaned, strict=True) if n != c and count[n] == 1 and n not in raw.columns})
 
 
+_TEXT_DTYPES = (pl.String, pl.Null, pl.Categorical, pl.Enum)
+_TMP = "\x00evpipe:"
+"""Prefix of the working columns of ``to_contract``: no column a file names can clash with them."""
+
+
+def _text_expr(raw: pl.DataFrame, name: str, dtype: pl.DataType) -> pl.Expr:
+    """``_as_text(raw[name])`` as an expression; dtypes only ``_as_text`` reads rightly come as its eager result."""
+    if isinstance(dtype, _TEXT_DTYPES) or dtype.is_integer() or dtype.is_float():
+        return pl.col(name).cast(pl.String, strict=False)
+    return pl.lit(_as_text(raw[name]))
+
+
+def _count_by_trip(keys: pl.DataFrame, mask: pl.Series) -> list[tuple[str, str, int]]:
+    """(vehicle_id, trip_id, rows) of the rows in ``mask``, in order of first appearance (as a Counter of them)."""
+    got = keys.filter(mask).group_by("v", "t", maintain_order=True).len()
+    return list(got.iter_rows())
+
+
 def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Cast a raw frame to contract columns and dtypes, rejecting unusable rows.
 
     Needs the required contract columns; keeps unknown extra columns as text
     or as read. Returns the typed frame and the rejects.
+
+    The casts, value checks and row rules of all columns are one polars
+    query each (a few per file, not a few per column), because a file holds
+    only a few thousand rows and the per-call overhead dominated.
     """
     raw = _normalise_names(raw, path)
     missing = [c for c in REQUIRED_SAMPLE_COLUMNS if c not in raw.columns]
@@ -248,85 +280,134 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
 
     rejects = RowRejects()
     ts, n_naive = _parse_timestamp(raw["timestamp"])
-    ts_out_of_range = ts.is_not_null() & ((ts < TIMESTAMP_MIN) | (ts >= TIMESTAMP_MAX))
-    if ts_out_of_range.any():
+    outside = (ts < TIMESTAMP_MIN) | (ts >= TIMESTAMP_MAX)
+    ts_out_of_range = (ts.is_not_null() & outside) if ts.null_count() else outside
+    any_out_of_range = bool(ts_out_of_range.any())
+    if any_out_of_range:
         ts = pl.select(pl.when(ts_out_of_range).then(None).otherwise(ts)).to_series().alias("timestamp")
-    cols: dict[str, pl.Series] = {}
+
+    # Per contract column: the typed value and, for the value checks, the rows
+    # where a value present in the file may have been lost. One lazy query in
+    # steps, each on the columns the step before materialised.
+    cast: list[pl.Expr] = []  # text stripped and cast, and whether the file had a value
+    finite: list[pl.Expr] = []  # NaN and inf carry no measurement: missing
+    suspects: dict[str, pl.Expr] = {}  # name -> rows that may have lost a value (a superset, see below)
+    levels_only: list[pl.Expr] = []  # categories outside the levels: missing
+    texts: dict[str, pl.Expr] = {}  # name -> stripped text as read
+    schema = raw.schema
     for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
         if name == "timestamp":
-            cols[name] = ts
+            cast.append(pl.lit(ts).alias(name))
             continue
         if name not in raw.columns:
-            cols[name] = pl.Series(name, [None] * raw.height, dtype=dtype)
+            cast.append(pl.lit(None, dtype).alias(name))
             continue
-        src = raw[name]
+        src_dtype = schema[name]
+        was = _text_expr(raw, name, src_dtype).str.strip_chars()
+        texts[name] = was
         if dtype == pl.String():
-            out = _as_text(src).str.strip_chars()
-            if name in CATEGORICAL_LEVELS:
-                out = out.str.to_lowercase()
+            out = was.str.to_lowercase() if name in CATEGORICAL_LEVELS else was
         else:
-            text_like = isinstance(src.dtype, (pl.String, pl.Categorical, pl.Enum))
-            out = _as_text(src).str.strip_chars().cast(dtype, strict=False) if text_like else src.cast(dtype, strict=False)
-            # NaN and inf carry no measurement; treat them as missing values.
-            out = pl.select(pl.when(out.is_finite()).then(out).otherwise(None)).to_series().alias(name)
-        cols[name] = out.alias(name)
-    extras = [c for c in raw.columns if c not in CONTRACT_SAMPLE_COLUMNS]
-    frame = pl.DataFrame(cols).with_columns(raw.select(extras)) if extras else pl.DataFrame(cols)
-
-    vid = frame["vehicle_id"].fill_null("?")
-    tid = frame["trip_id"].fill_null("?")
-
-    # Values that were present in the file but did not parse.
-    for name in CONTRACT_SAMPLE_COLUMNS:
-        if name not in raw.columns or name in ("vehicle_id", "trip_id", "timestamp", "speed_kmh"):
+            text_like = isinstance(src_dtype, (pl.String, pl.Categorical, pl.Enum))
+            out = was.cast(dtype, strict=False) if text_like else pl.col(name).cast(dtype, strict=False)
+            finite.append(pl.when(pl.col(name).is_finite()).then(pl.col(name)).otherwise(None).alias(name))
+        cast.append(out.alias(name))
+        if name in ("vehicle_id", "trip_id", "speed_kmh"):
             continue  # these make the row unusable: counted once below, as bad_row
-        was = _as_text(raw[name]).str.strip_chars()
-        was_present = was.is_not_null() & (was != "")
-        bad = was_present & frame[name].is_null()
+        # A value is lost where the file had text (not null, not blank) and the
+        # typed value is null. The text is null exactly where the source is, so
+        # "source not null and typed null" holds every lost value; the few rows
+        # it holds are checked against the text below.
+        cast.append(pl.col(name).is_not_null().alias(f"{_TMP}present:{name}"))
+        suspect = pl.col(f"{_TMP}present:{name}") & pl.col(name).is_null()
         if name in CATEGORICAL_LEVELS:
             levels = CATEGORICAL_LEVELS[name]
-            bad = bad | (frame[name].is_not_null() & ~frame[name].is_in(levels))
-            frame = frame.with_columns(
-                pl.when(pl.col(name).is_in(levels)).then(pl.col(name)).otherwise(None).alias(name)
-            )
-        if bad.any():
-            rule = "category_invalid" if name in CATEGORICAL_LEVELS else "value_unparseable"
-            for (v, t), n in Counter(zip(vid.filter(bad), tid.filter(bad), strict=True)).items():
-                rejects.nulled[(v, t, f"{rule}:{name}")] += n
-            example = was.filter(bad).head(1).to_list()
-            rejects.details[f"{rule}:{name}"] = f"{name} value {example[0]!r} is not valid" if example else name
+            suspect = suspect | (pl.col(name).is_not_null() & ~pl.col(name).is_in(levels))
+            levels_only.append(pl.when(pl.col(name).is_in(levels)).then(pl.col(name)).otherwise(None).alias(name))
+        suspects[name] = suspect.alias(f"{_TMP}suspect:{name}")
+    extras = [c for c in raw.columns if c not in CONTRACT_SAMPLE_COLUMNS]
+    lf = raw.lazy().select(*cast, *extras)
+    if finite:
+        lf = lf.with_columns(finite)
+    if suspects:
+        lf = lf.with_columns(suspects.values())
+    if levels_only:
+        lf = lf.with_columns(levels_only)
+    # The row rules (below), evaluated in the same query. A vehicle id too long
+    # as a folder name: tested on the distinct ids, as read and stripped.
+    distinct_ids = raw.select(texts["vehicle_id"].unique()).to_series().drop_nulls().to_list()
+    too_long = [v for v in distinct_ids if len(quote(v, safe="-_.")) > VEHICLE_ID_MAX_CHARS]
+    row_rules = {
+        "bad_row:missing_key": pl.col("vehicle_id").is_null() | pl.col("trip_id").is_null(),
+        "bad_row:vehicle_id_too_long": pl.col("vehicle_id").is_in(too_long),
+        "bad_row:timestamp_out_of_range": pl.lit(ts_out_of_range),
+        "bad_row:timestamp": pl.col("timestamp").is_null(),
+        "bad_row:speed": pl.col("speed_kmh").is_null(),
+    }
+    # Each row counted once, under its first failing rule.
+    first_rule = pl.when(False).then(pl.lit(None, pl.UInt8))
+    for k, mask in enumerate(row_rules.values()):
+        first_rule = first_rule.when(mask).then(pl.lit(k, pl.UInt8))
+    lf = lf.with_columns(
+        first_rule.otherwise(None).alias(_TMP + "rule"),
+        pl.col("vehicle_id").fill_null("?").alias(_TMP + "v"),
+        pl.col("trip_id").fill_null("?").alias(_TMP + "t"),
+    )
+    typed = lf.collect(engine="in-memory")  # the streaming engine costs ~0.3 ms more per query at this size
+    n_suspect = [typed[f"{_TMP}suspect:{n}"].sum() for n in suspects]
+    frame = pl.DataFrame([typed[c] for c in (*CONTRACT_SAMPLE_COLUMNS, *extras)])
+    keys = pl.DataFrame([typed[_TMP + "v"].alias("v"), typed[_TMP + "t"].alias("t")])
+
+    # Values that were present in the file but did not parse.
+    for name, n in zip(suspects, n_suspect, strict=True):
+        if not n:
+            continue
+        text = raw.select(texts[name]).to_series()
+        if name in CATEGORICAL_LEVELS:
+            typed_value = text.str.to_lowercase()  # before the levels check
+            bad = (text.is_not_null() & (text != "") & typed_value.is_null()) | (typed_value.is_not_null() & ~typed_value.is_in(CATEGORICAL_LEVELS[name]))
+        else:
+            bad = text.is_not_null() & (text != "") & frame[name].is_null()
+        if not bad.any():
+            continue
+        rule = "category_invalid" if name in CATEGORICAL_LEVELS else "value_unparseable"
+        for v, t, k in _count_by_trip(keys, bad):
+            rejects.nulled[(v, t, f"{rule}:{name}")] += k
+        example = text.filter(bad).head(1).to_list()
+        rejects.details[f"{rule}:{name}"] = f"{name} value {example[0]!r} is not valid" if example else name
 
     if n_naive:
-        for (v, t), n in Counter(zip(vid, tid, strict=True)).items():
-            rejects.nulled[(v, t, "timestamp_naive_assumed_utc")] += n
+        for v, t, k in keys.group_by("v", "t", maintain_order=True).len().iter_rows():
+            rejects.nulled[(v, t, "timestamp_naive_assumed_utc")] += k
         rejects.details["timestamp_naive_assumed_utc"] = "timestamps without offset taken as UTC"
 
-    too_long = [v for v in frame["vehicle_id"].unique().drop_nulls().to_list() if len(quote(v, safe="-_.")) > VEHICLE_ID_MAX_CHARS]
-    row_rules = {
-        "bad_row:missing_key": frame["vehicle_id"].is_null() | frame["trip_id"].is_null(),
-        "bad_row:vehicle_id_too_long": frame["vehicle_id"].is_in(too_long),
-        "bad_row:timestamp_out_of_range": ts_out_of_range,
-        "bad_row:timestamp": frame["timestamp"].is_null(),
-        "bad_row:speed": frame["speed_kmh"].is_null(),
-    }
-    drop = pl.Series([False] * frame.height)
-    for rule, mask in row_rules.items():
-        mask = mask & ~drop  # each row counted once, under its first failing rule
-        if mask.any():
-            for (v, t), n in Counter(zip(vid.filter(mask), tid.filter(mask), strict=True)).items():
-                rejects.dropped[(v, t, rule)] += n
-            drop = drop | mask
+    failed = typed[_TMP + "rule"]
+    any_dropped = failed.null_count() < failed.len()
+    if any_dropped:
+        counts = (
+            pl.DataFrame({"rule": failed})
+            .with_columns(keys)
+            .filter(pl.col("rule").is_not_null())
+            .group_by("rule", "v", "t", maintain_order=True)
+            .len()
+            .sort("rule", maintain_order=True)
+        )
+        names = list(row_rules)
+        for k, v, t, n in counts.iter_rows():
+            rejects.dropped[(v, t, names[k])] += n
     rejects.details.setdefault("bad_row:missing_key", "row without vehicle_id or trip_id")
     rejects.details.setdefault("bad_row:timestamp", "timestamp missing or not ISO-8601")
     rejects.details.setdefault("bad_row:vehicle_id_too_long", f"vehicle_id longer than {VEHICLE_ID_MAX_CHARS} characters as a file name")
-    if ts_out_of_range.any():
+    if any_out_of_range:
         example = _as_text(raw["timestamp"]).filter(ts_out_of_range).head(1).to_list()[0]
         rejects.details["bad_row:timestamp_out_of_range"] = f"timestamp outside {TIMESTAMP_MIN.year}-{TIMESTAMP_MAX.year - 1} (e.g. {example!r}): the logger's clock is wrong"
-    bad_speed = _as_text(raw["speed_kmh"]).filter(frame["speed_kmh"].is_null()).drop_nulls().head(1).to_list()
+    bad_speed = []
+    if frame["speed_kmh"].null_count():
+        bad_speed = _as_text(raw["speed_kmh"]).filter(frame["speed_kmh"].is_null()).drop_nulls().head(1).to_list()
     example = f" (e.g. {bad_speed[0]!r})" if bad_speed else ""
     rejects.details.setdefault("bad_row:speed", f"speed_kmh missing or not a number{example}")
-    if drop.any():
-        frame = frame.filter(~drop)
+    if any_dropped:
+        frame = frame.filter(failed.is_null())
     return frame, rejects
 
 

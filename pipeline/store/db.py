@@ -286,7 +286,8 @@ def _locked_instance(db_path: Path, memory_limit: str | None) -> duckdb.DuckDBPy
     from pipeline.store.paths import predictions_dir
 
     con = duckdb.connect(":memory:")
-    con.execute("set TimeZone = 'UTC'")
+    # global, not session: a cursor is a new session and inherits only global settings
+    con.execute("set global TimeZone = 'UTC'")
     # the file itself (and the WAL name DuckDB checks for) and its Parquet folders, nothing else
     con.execute("set allowed_paths = ?", [[str(db_path), str(db_path) + ".wal"]])
     con.execute("set allowed_directories = ?", [[str(samples_dir(db_path)) + "/", str(predictions_dir(db_path)) + "/"]])

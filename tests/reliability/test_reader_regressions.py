@@ -7,6 +7,7 @@ rule the file now gets.
 from __future__ import annotations
 
 import gzip
+from pathlib import Path
 
 import polars as pl
 import pytest
@@ -107,3 +108,15 @@ def test_truncated_gzip_keeps_the_rows_before_the_cut(tmp_path):
     whole = gzip.compress(csv_bytes(make_trip(600)))
     s, db = _ingest(tmp_path, {"cut.csv.gz": whole[: len(whole) // 2]})
     assert s.files_quarantined == 0 and 0 < s.rows_stored < 600  # was quarantined whole (EOFError)
+
+
+def test_a_parquet_file_that_makes_polars_panic_is_quarantined(tmp_path):
+    """Found by fuzzing: damaged data pages make the Parquet reader panic (a BaseException, not an Exception)."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    (src / "broken.parquet").write_bytes((Path(__file__).parent / "data" / "panicking.parquet").read_bytes())
+    make_trip(60, vehicle_id="v0", trip_id="ok").write_parquet(src / "good.parquet")
+    db = tmp_path / "fleet.duckdb"
+    s = run.ingest(src, db, progress=False)
+    assert (s.files_quarantined, s.trips_new) == (1, 1)
+    assert q(db, "select rule from quarantine where source_file like '%broken.parquet'") == [("file_unreadable",)]
