@@ -102,3 +102,24 @@ TRIP_KEY = ("vehicle_id", "trip_id")
 def trip_key(vehicle_id: str, trip_id: str) -> str:
     """Trip key as written in reports: ``vehicle_id/trip_id`` (diagnosis_report.md)."""
     return f"{vehicle_id}/{trip_id}"
+
+# Per-sample modelled power of a fit (Parquet beside the database, view sample_predictions).
+PREDICTION_COLUMNS = {
+    "vehicle_id": pl.String(),
+    "trip_id": pl.String(),
+    "sample_index": pl.Int32(),
+    "power_baseline_w": pl.Float64(),
+    "power_physics_residual_w": pl.Float64(),
+    "voltage_model_v": pl.Float64(),
+    "fit_id": pl.Int64(),
+}
+
+# Per-sample power of the baseline plus a diagnosis's findings (view sample_diagnosed).
+DIAGNOSED_COLUMNS = {
+    "vehicle_id": pl.String(),
+    "trip_id": pl.String(),
+    "sample_index": pl.Int32(),
+    "power_diagnosed_w": pl.Float64(),  # baseline + accepted findings [W], + = out of the pack
+    "fit_id": pl.Int64(),  # the fit whose baseline parameters the diagnosis started from
+    "diagnosed_at": pl.Datetime("us", "UTC"),  # = diagnosis_runs.diagnosed_at of the run that wrote it
+}

@@ -10,17 +10,9 @@ from pathlib import Path
 
 import polars as pl
 
+from pipeline.schema import DIAGNOSED_COLUMNS
 from pipeline.store import db as store
 from pipeline.store.paths import diagnosed_dir
-
-DIAGNOSED_COLUMNS = {
-    "vehicle_id": pl.String(),
-    "trip_id": pl.String(),
-    "sample_index": pl.Int32(),
-    "power_diagnosed_w": pl.Float64(),  # baseline + accepted findings [W], + = out of the pack
-    "fit_id": pl.Int64(),  # the fit whose baseline parameters the diagnosis started from
-    "diagnosed_at": pl.Datetime("us", "UTC"),  # = diagnosis_runs.diagnosed_at of the run that wrote it
-}
 
 
 def report_dict(d) -> dict:

@@ -52,15 +52,6 @@ separate them (scaling m, CdA and eta_drive together leaves traction power uncha
 AUX_VARIATION_W = 50.0
 """Spread of trip-mean logged auxiliary power [W] above which the physics part uses it."""
 
-PREDICTION_COLUMNS = {
-    "vehicle_id": pl.String(),
-    "trip_id": pl.String(),
-    "sample_index": pl.Int32(),
-    "power_baseline_w": pl.Float64(),
-    "power_physics_residual_w": pl.Float64(),
-    "voltage_model_v": pl.Float64(),
-    "fit_id": pl.Int64(),
-}
 
 SAMPLE_QUERY = """
 select vehicle_id, trip_id, sample_index, segment_id, elapsed_s, dt_s, speed_mps, accel_mps2, grade_pct,

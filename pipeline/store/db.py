@@ -117,10 +117,10 @@ def _empty_view_columns(name: str) -> dict:
     if name == "samples":
         return {**SAMPLE_COLUMNS, "content_hash": pl.String(), "month": pl.String()}
     if name == "sample_diagnosed":
-        from pipeline.diagnose.report import DIAGNOSED_COLUMNS
+        from pipeline.schema import DIAGNOSED_COLUMNS
 
         return DIAGNOSED_COLUMNS
-    from pipeline.models.fit import PREDICTION_COLUMNS
+    from pipeline.schema import PREDICTION_COLUMNS
 
     return PREDICTION_COLUMNS
 
