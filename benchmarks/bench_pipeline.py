@@ -92,15 +92,45 @@ def stage_profile(source: Path, work: Path) -> dict[str, float]:
     return t
 
 
+def _tree_hwm_kb(root_pid: int) -> int:
+    """Sum of VmHWM (peak resident set) over ``root_pid`` and its live descendants [kB], from /proc.
+
+    VmHWM belongs to the process image after exec, unlike ``ru_maxrss`` which
+    a child inherits from the (large) benchmark process that forked it.
+    """
+    parents: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parents[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    tree, frontier = {root_pid}, [root_pid]
+    while frontier:
+        kids = [p for p, pp in parents.items() if pp in frontier and p not in tree]
+        tree.update(kids)
+        frontier = kids
+    total = 0
+    for pid in tree:
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmHWM:"):
+                    total += int(line.split()[1])
+        except OSError:
+            continue
+    return total
+
+
 def timed_child(argv: list[str]) -> tuple[float, float, int]:
-    """(wall s, peak RSS of the child and its children MB, exit code) of a command."""
+    """(wall s, peak resident memory of the child's process tree MB, exit code) of a command."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    peak_kb = 0
+    while proc.poll() is None:
+        peak_kb = max(peak_kb, _tree_hwm_kb(proc.pid))
+        time.sleep(0.25)
     wall = time.perf_counter() - t0
-    peak_mb = usage.ru_maxrss / 1024  # Linux: the largest of the child and the children it waited for
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return wall, peak_mb, proc.returncode
+    return wall, peak_kb / 1024, proc.returncode
 
 
 def _evpipe(*args: str) -> list[str]:
