@@ -29,7 +29,6 @@ from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
 EXECUTORS = ("local", "processes", "dask")
 
@@ -106,15 +105,3 @@ def _pool(config: ExecutorConfig, args: tuple):
         client.close()
         if cluster is not None:
             cluster.close()
-
-
-def describe(config: ExecutorConfig) -> str:
-    if config.kind == "local":
-        return "local (1 process)"
-    if config.kind == "processes":
-        return f"processes ({config.n_workers} workers)"
-    return f"dask ({config.scheduler or f'local cluster of {config.n_workers} workers'})"
-
-
-def shared_path_note(samples_folder: Path) -> str:
-    return f"workers write samples to {samples_folder}: it must be mounted at the same path on every worker"

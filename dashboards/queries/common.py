@@ -8,12 +8,17 @@ request simply sees it. Parameters are always bound, never formatted in.
 
 from __future__ import annotations
 
+import contextlib
+import threading
+from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 
+import duckdb
 import polars as pl
 
 from pipeline import sql_dir
+from pipeline.store.db import connect_readonly
 from pipeline.store.query import run_query
 
 
@@ -35,3 +40,23 @@ def database_ready(db_path: Path) -> bool:
 def filters(vehicle_id: str | None, start: str | None, end: str | None) -> list:
     """The (vehicle, start date, end date) triple most page queries take as $1..$3; '' means all."""
     return [vehicle_id or None, start or None, end or None]
+
+
+@contextlib.contextmanager
+def session(db_path: Path, timeout_s: float | None = None) -> Iterator[duckdb.DuckDBPyConnection]:
+    """One locked-down read-only connection for all the queries of one request; interrupted after ``timeout_s``."""
+    con = connect_readonly(Path(db_path), lock_down=True)
+    timer = threading.Timer(timeout_s, con.interrupt) if timeout_s else None
+    if timer:
+        timer.start()
+    try:
+        yield con
+    finally:
+        if timer:
+            timer.cancel()
+        con.close()
+
+
+def frame(con: duckdb.DuckDBPyConnection, name: str, params: list | None = None) -> pl.DataFrame:
+    """Run ``sql/dashboard/<name>.sql`` with bound ``params`` on ``con``; the result as a polars frame (through Arrow)."""
+    return con.sql(sql(name), params=params or []).pl()

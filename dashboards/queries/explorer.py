@@ -10,15 +10,13 @@ state even while an ingestion publishes a new one.
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import parse_qs
 
 import polars as pl
 
-from dashboards.queries.common import database_ready, query, sql
-from pipeline.store.db import connect_readonly
+from dashboards.queries.common import database_ready, frame, query, session
 
 TIMEOUT_S = 10.0
 """A trip's queries are interrupted after this long (a stuck read must not hold a Dash worker)."""
@@ -65,24 +63,18 @@ def trip_data(db_path: Path, trip_key: str) -> TripData:
     if key is None:
         raise ValueError(f"not a trip key (vehicle/trip): {trip_key!r}")
     params = list(key)
-    con = connect_readonly(db_path, lock_down=True)
-    timer = threading.Timer(TIMEOUT_S, con.interrupt)
-    timer.start()
+    with session(db_path, TIMEOUT_S) as con:
 
-    def frame(name: str) -> pl.DataFrame:
-        return con.sql(sql(name), params=params).pl()
+        def read(name: str) -> pl.DataFrame:
+            return frame(con, name, params)
 
-    try:
-        summary = frame("explorer_trip")
+        summary = read("explorer_trip")
         if summary.height == 0:
             return TripData(trip_key, None, pl.DataFrame(), pl.DataFrame(), pl.DataFrame())
         # Samples and each model's power are read apart and joined here: one three-way join
         # in DuckDB cost ~75 ms for a 62 000-sample trip, the three reads and these joins ~45 ms.
-        samples = frame("explorer_samples")
+        samples = read("explorer_samples")
         for name in ("explorer_modelled", "explorer_diagnosed"):
-            samples = samples.join(frame(name), on="sample_index", how="left")
+            samples = samples.join(read(name), on="sample_index", how="left")
         samples = samples.sort("sample_index")
-        return TripData(trip_key, summary.to_dicts()[0], frame("explorer_models"), frame("explorer_events"), samples)
-    finally:
-        timer.cancel()
-        con.close()
+        return TripData(trip_key, summary.to_dicts()[0], read("explorer_models"), read("explorer_events"), samples)

@@ -1,25 +1,20 @@
-"""Queries of the fleet overview page, and the per-request session the analysis pages share.
+"""Queries of the fleet overview page.
 
-``session(db_path)`` opens one read-only connection (``pipeline.store.db.
-connect_readonly``: an in-memory DuckDB with the published file attached
-READ_ONLY and no access to other files) for all the queries of one callback,
-because opening it costs about 20 ms. ``frame`` returns a polars frame through
-Arrow, which is ~100x faster than row tuples for the ~100 k trips a year of
-fleet data holds.
+Each callback runs its queries on one ``common.session`` (a cursor with the
+published file attached READ_ONLY and no access to other files); ``frame``
+returns polars through Arrow, ~100x faster than row tuples for the ~100 k
+trips a year of fleet data holds.
 """
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 
 import duckdb
 import polars as pl
 
 from dashboards.analysis import STYLE_CLASS_QUANTILES, StyleThresholds, style_pke_bounds
-from dashboards.queries.common import database_ready, filters, query, sql
-from pipeline.store.db import connect_readonly
+from dashboards.queries.common import database_ready, filters, frame, query, session
 
 __all__ = [
     "TRIP_TABLE_ROWS",
@@ -36,21 +31,6 @@ __all__ = [
 ]
 
 TRIP_TABLE_ROWS = 500  # the trip table shows the latest trips only; the KPIs count all
-
-
-@contextlib.contextmanager
-def session(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
-    """One read-only connection for the queries of one request."""
-    con = connect_readonly(Path(db_path), lock_down=True)
-    try:
-        yield con
-    finally:
-        con.close()
-
-
-def frame(con: duckdb.DuckDBPyConnection, name: str, params: list | None = None) -> pl.DataFrame:
-    """Run ``sql/dashboard/<name>.sql`` with bound ``params`` on ``con``; the result as a polars frame."""
-    return con.sql(sql(name), params=params or []).pl()
 
 
 def style_thresholds(con: duckdb.DuckDBPyConnection) -> StyleThresholds:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import polars as pl
 
 from dashboards.analysis import StyleThresholds
-from dashboards.queries.overview import frame
+from dashboards.queries.common import frame
 
 MAX_MARKERS = 4000  # markers sent to the browser; the fit always uses every trip
 

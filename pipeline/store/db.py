@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import functools
 import itertools
 import logging
 import os
@@ -125,6 +126,12 @@ def _empty_view_columns(name: str) -> dict:
     return PREDICTION_COLUMNS
 
 
+@functools.cache
+def _view_template(name: str) -> str:
+    """``sql/views/<name>.sql`` read once per process: readers build these views on every request."""
+    return (sql_files("views")[0].parent / f"{name}.sql").read_text()
+
+
 def parquet_view_sql(name: str, db_path: Path, view_kind: str = "view") -> str:
     """A view over this database's Parquet files (``sql/views/<name>.sql``), or an empty typed view."""
     from pipeline.store.paths import diagnosed_dir, predictions_dir
@@ -136,7 +143,7 @@ def parquet_view_sql(name: str, db_path: Path, view_kind: str = "view") -> str:
     has_files = any(folder.glob(pattern)) if folder.is_dir() else False
     create = "create or replace temp view" if view_kind == "temp" else "create or replace view"
     if has_files:
-        template = (sql_files("views")[0].parent / f"{name}.sql").read_text()
+        template = _view_template(name)
         glob = str(folder / pattern).replace("'", "''")
         for placeholder in ("{samples_glob}", "{predictions_glob}", "{diagnosed_glob}"):
             template = template.replace(placeholder, glob)
