@@ -159,7 +159,8 @@ def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: b
         _evpipe("ingest", str(source), "--db", str(dbp), "--no-progress", "--executor", "processes", "--workers", str(workers))
     )
     ref_db = work / "reference.duckdb"
-    row["reference_s"], row["reference_peak_mb"], _ = timed_child(_reference_cmd(source, ref_db))
+    # A reference that stops early (an exception) would be timed as if it had finished: keep its exit code.
+    row["reference_s"], row["reference_peak_mb"], row["reference_rc"] = timed_child(_reference_cmd(source, ref_db))
     if with_models:
         row["fit_s"], row["fit_peak_mb"], _ = timed_child(_evpipe("fit", "--db", str(db)))
         row["diagnose_s"], row["diagnose_peak_mb"], _ = timed_child(_evpipe("diagnose", "--db", str(db)))
@@ -199,7 +200,8 @@ def main() -> None:
         print(
             f"{r['format']:8} {r['samples']:>11,} {r['ingest_s']:>8.1f} {r['samples'] / r['ingest_s']:>10,.0f} {r['ingest_peak_mb']:>6.0f} "
             f"{r['ingest_procs_s']:>8.1f} {r['samples'] / r['ingest_procs_s']:>10,.0f} {r['ingest_procs_peak_mb']:>6.0f} "
-            f"{r['reference_s']:>9.1f} {r['reference_peak_mb']:>6.0f} {r['reference_s'] / best:>8.2f}x"
+            f"{r['reference_s']:>9.1f} {r['reference_peak_mb']:>6.0f} "
+            + (f"{r['reference_s'] / best:>8.2f}x" if r["reference_rc"] == 0 else f"  failed (reference exit {r['reference_rc']}: no ratio)")
         )
     models = [r for r in rows if "fit_s" in r]
     if models:

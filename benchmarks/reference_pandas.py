@@ -25,10 +25,20 @@ G_MPS2 = 9.81
 AIR_DENSITY_KG_M3 = 1.2
 
 
+NUMERIC_COLUMNS = ("speed_kmh", "latitude_deg", "longitude_deg", "altitude_m", "battery_voltage_v", "battery_current_a")
+"""The measured columns the reference uses. Logs may carry them as text (a CSV with an "ERR"
+in a column, or a Parquet export written from such a CSV): read as numbers, unparseable as NaN."""
+
+
 def _read(path: Path) -> pd.DataFrame:
     if path.suffix == ".parquet":
-        return pd.read_parquet(path)
-    return pd.read_csv(path, compression="gzip" if path.name.endswith(".gz") else None)
+        df = pd.read_parquet(path)
+    else:
+        df = pd.read_csv(path, compression="gzip" if path.name.endswith(".gz") else None)
+    for c in NUMERIC_COLUMNS:
+        if c in df and not pd.api.types.is_numeric_dtype(df[c]):
+            df[c] = pd.to_numeric(df[c], errors="coerce")
+    return df
 
 
 def _trip(df: pd.DataFrame) -> pd.DataFrame:
@@ -37,7 +47,10 @@ def _trip(df: pd.DataFrame) -> pd.DataFrame:
     t = (df["timestamp"] - df["timestamp"].iloc[0]).dt.total_seconds().to_numpy()
     v = np.clip(df["speed_kmh"].to_numpy() / 3.6, 0, 70)
     if len(v) > 12:
-        b, a = signal.butter(2, 0.5, fs=1.0 / max(np.median(np.diff(t)), 1e-3) if len(t) > 1 else 1.0)
+        fs = 1.0 / max(np.median(np.diff(t)), 1e-3)
+        # The pipeline's cut-off, min(1 Hz, 0.6 Nyquist): a fixed 0.5 Hz is Nyquist itself at 1 Hz,
+        # which scipy rejects, and the reference then stopped at the first 1 Hz trip.
+        b, a = signal.butter(2, min(1.0, 0.3 * fs), fs=fs)
         v = np.clip(signal.filtfilt(b, a, v), 0, None)
     lat, lon = np.radians(df["latitude_deg"].to_numpy()), np.radians(df["longitude_deg"].to_numpy())
     dlat, dlon = np.diff(lat, prepend=lat[0]), np.diff(lon, prepend=lon[0])

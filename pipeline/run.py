@@ -133,7 +133,9 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
         return fr
     fr.rows_in = frame.height + rejects.n_dropped
     # Rows without a trip key cannot belong to any trip: counted on the file.
-    keys = set(frame.select("vehicle_id", "trip_id").unique().iter_rows())
+    # The trips' keys are those of the partition (the reader leaves no null key).
+    parts = split_trips(frame)
+    keys = {(vehicle_id, trip_id) for vehicle_id, trip_id, _ in parts}
     orphans = {k: n for k, n in rejects.dropped.items() if k[:2] not in keys}
     for (v, t, rule), n in orphans.items():  # the trip kept no row: quarantined under the key it had, with the reader's rule
         known_key = rule != "bad_row:missing_key"
@@ -141,7 +143,7 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
             {"vehicle_id": v if known_key else None, "trip_id": t if known_key else None, "rule": "bad_row", "reason": f"{n} rows: {rejects.details.get(rule, rule)}", "n_rows": n}
         )
     fr.rows_rejected += sum(orphans.values())
-    for vehicle_id, trip_id, rows in split_trips(frame):
+    for vehicle_id, trip_id, rows in parts:
         pt = process_trip(vehicle_id, trip_id, rows, known.get((vehicle_id, trip_id)), rejects)
         fr.trips.append(pt)
         if pt.status == "rejected":

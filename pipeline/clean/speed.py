@@ -87,6 +87,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     v = np.asarray(speed_kmh, dtype=float) / 3.6
     fc = lowpass_cutoff_hz(sample_rate_hz)
     sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
+    zi = _sosfilt_zi_cached(FILTER_ORDER, fc, sample_rate_hz)
     out = v.copy()
     n_filtered = 0
     for a, b in _segments(segment_id):
@@ -94,7 +95,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
         padlen = min(3 * (2 * len(sos) + 1), n - 1)
         if n < 8:
             continue  # too short to filter meaningfully; kept as logged
-        out[a:b] = signal.sosfiltfilt(sos, v[a:b], padlen=padlen)
+        out[a:b] = _sosfiltfilt_odd(sos, zi, v[a:b], padlen)
         n_filtered += n
     out = np.clip(out, 0.0, None)
     event = CleaningEvent(
@@ -118,6 +119,29 @@ def _butter_lowpass_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> 
 @functools.lru_cache(maxsize=64)
 def _butter_lowpass_sos_cached(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:
     return signal.butter(order, cutoff_hz, btype="low", fs=sample_rate_hz, output="sos")
+
+
+@functools.lru_cache(maxsize=64)
+def _sosfilt_zi_cached(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:
+    """``scipy.signal.sosfilt_zi`` of the cached design (read-only: callers only multiply it)."""
+    zi = signal.sosfilt_zi(_butter_lowpass_sos_cached(order, cutoff_hz, sample_rate_hz))
+    zi.setflags(write=False)
+    return zi
+
+
+def _sosfiltfilt_odd(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
+    """``scipy.signal.sosfiltfilt(sos, x, padlen=padlen)`` for 1-D ``x`` longer than ``padlen`` >= 1.
+
+    The same steps as SciPy 1.17 (odd extension by ``padlen``, forward pass
+    from the steady state ``zi * ext[0]``, backward pass from ``zi * y[-1]``,
+    extension cut off), with ``sosfilt_zi`` computed once per design instead
+    of once per call: the same floating-point operations, so the same bits.
+    """
+    n = padlen
+    ext = np.concatenate((2 * x[0:1] - x[n:0:-1], x, 2 * x[-1:] - x[-2 : -(n + 2) : -1]))
+    y, _ = signal.sosfilt(sos, ext, zi=zi * ext[0:1])
+    y, _ = signal.sosfilt(sos, y[::-1], zi=zi * y[-1:])
+    return y[::-1][n:-n]
 
 
 def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:

@@ -39,12 +39,15 @@ def sort_and_deduplicate(trip: pl.DataFrame) -> tuple[pl.DataFrame, list[Cleanin
         )
     elif ts.size < 2 or bool((np.diff(ts) > 0).all()):
         return trip, events  # strictly increasing timestamps: no row repeats one, nothing to drop
-    n0 = trip.height
-    trip = trip.unique(maintain_order=True)
-    n_exact = n0 - trip.height
-    n1 = trip.height
-    trip = trip.unique(subset=["timestamp"], keep="first", maintain_order=True)
-    n_conflict = n1 - trip.height
+    if trip["timestamp"].null_count() == 0:
+        trip, n_exact, n_conflict = _first_per_timestamp(trip, ts if not n_unsorted else epoch_us(trip["timestamp"]).to_numpy())
+    else:
+        n0 = trip.height
+        trip = trip.unique(maintain_order=True)
+        n_exact = n0 - trip.height
+        n1 = trip.height
+        trip = trip.unique(subset=["timestamp"], keep="first", maintain_order=True)
+        n_conflict = n1 - trip.height
     if n_exact or n_conflict:
         events.append(
             CleaningEvent(
@@ -55,6 +58,30 @@ def sort_and_deduplicate(trip: pl.DataFrame) -> tuple[pl.DataFrame, list[Cleanin
             )
         )
     return trip, events
+
+
+def _first_per_timestamp(trip: pl.DataFrame, ts_us: np.ndarray) -> tuple[pl.DataFrame, int, int]:
+    """The first row of each timestamp of a time-ordered trip; returns (rows, n exact duplicates, n conflicting).
+
+    The same rows and counts as ``unique()`` then ``unique(subset=timestamp,
+    keep=first)``, both order-keeping: the first row of a timestamp is never
+    an exact duplicate of an earlier row, so it survives the first step and
+    is the one the second keeps. The repeats of a timestamp are consecutive
+    here (the trip is sorted, stably), and exact duplicates share a
+    timestamp, so they are counted among the rows of repeated timestamps
+    only, not over the whole trip.
+    """
+    first = np.empty(ts_us.size, dtype=bool)
+    first[:1] = True
+    np.not_equal(ts_us[1:], ts_us[:-1], out=first[1:])
+    n_dropped = int(ts_us.size - first.sum())
+    if not n_dropped:
+        return trip, 0, 0
+    repeated = ~first
+    repeated[:-1] |= ~first[1:]  # the first row of a repeated timestamp too
+    group = trip.filter(pl.Series(repeated))
+    n_exact = group.height - group.unique().height
+    return trip.filter(pl.Series(first)), n_exact, n_dropped - n_exact
 
 
 def epoch_us(timestamp: pl.Series) -> pl.Series:
@@ -71,9 +98,12 @@ def median_period_s(t_s: np.ndarray) -> float:
     return float(np.median(d)) if d.size else 1.0
 
 
-def segment_gaps(t_s: np.ndarray) -> tuple[np.ndarray, list[CleaningEvent], float]:
-    """Segment ids that increase after every gap; returns (segment_id, events, gap threshold [s])."""
-    period = median_period_s(t_s)
+def segment_gaps(t_s: np.ndarray, period_s: float | None = None) -> tuple[np.ndarray, list[CleaningEvent], float]:
+    """Segment ids that increase after every gap; returns (segment_id, events, gap threshold [s]).
+
+    ``period_s`` is ``median_period_s(t_s)``, computed here unless the caller has it.
+    """
+    period = median_period_s(t_s) if period_s is None else period_s
     threshold = max(GAP_MIN_S, GAP_PERIODS * period)
     steps = np.diff(t_s, prepend=t_s[:1])
     is_gap = steps > threshold

@@ -45,18 +45,18 @@ MEASURED = (
 )  # fmt: skip
 
 
-def _columns(frame: pl.DataFrame) -> dict[str, pl.Series]:
-    """The measured channels as float64 with NaN for null, and ``t_us`` (timestamp, us).
+def _columns(frame: pl.DataFrame) -> dict[str, np.ndarray]:
+    """The measured channels as float64 arrays with NaN for null, and ``t_us`` (timestamp, us).
 
-    Columns already float64 without a null are read as they are; the others
-    are cast and filled in one query.
+    Float64 columns (the contract's dtype) are read as they are: ``to_numpy``
+    gives NaN for null, as ``fill_null(nan)`` does, without a query. Columns
+    of another dtype are cast and filled in one query.
     """
-    direct = [c for c in MEASURED if frame[c].dtype == pl.Float64 and frame[c].null_count() == 0]
-    cols = {c: frame[c] for c in direct}
+    cols = {c: frame[c].to_numpy() for c in MEASURED if frame[c].dtype == pl.Float64}
     rest = [c for c in MEASURED if c not in cols]
     if rest:
-        cols.update(frame.select(pl.col(rest).cast(pl.Float64).fill_null(np.nan)).to_dict())
-    cols["t_us"] = timestamps.epoch_us(frame["timestamp"])
+        cols.update({c: s.to_numpy() for c, s in frame.select(pl.col(rest).cast(pl.Float64).fill_null(np.nan)).to_dict().items()})
+    cols["t_us"] = timestamps.epoch_us(frame["timestamp"]).to_numpy()
     return cols
 
 
@@ -69,13 +69,13 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     cols = _columns(trip)
 
     def _col(name: str) -> np.ndarray:
-        return cols[name].to_numpy().copy()  # a fresh writable array per use
+        return cols[name].copy()  # a fresh writable array per use
 
-    t_us = cols["t_us"].to_numpy()
+    t_us = cols["t_us"]
     t_s = (t_us - t_us[0]) / 1e6
-    segment_id, ev, _ = timestamps.segment_gaps(t_s)
-    events += ev
     period = timestamps.median_period_s(t_s)
+    segment_id, ev, _ = timestamps.segment_gaps(t_s, period)
+    events += ev
     rate_hz = 1.0 / period
 
     v_kmh, v_repaired, ev = speed.repair_speed(_col("speed_kmh"), t_s, period)

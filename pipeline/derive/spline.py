@@ -22,7 +22,44 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.interpolate import BSpline
-from scipy.linalg import solve_banded
+from scipy.linalg import get_lapack_funcs
+
+try:  # the non-zero entries of BSpline.design_matrix, without its per-call checks and sparse wrapper
+    from scipy.interpolate._dierckx import data_matrix as _bspline_data_matrix
+except ImportError:  # another SciPy layout: the public (slower) route gives the same values
+    _bspline_data_matrix = None
+
+_GBSV = get_lapack_funcs(("gbsv",), (np.zeros((1, 1)),))[0]
+"""LAPACK's banded solver for float64, the routine ``scipy.linalg.solve_banded`` calls for a (2, 2) band."""
+
+
+def _design_matrix_entries(x: np.ndarray, t: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``BSpline.design_matrix(x, t, 3)[rows, cols]`` as a dense array (0 where the matrix stores nothing).
+
+    Row i of the design matrix holds its k + 1 = 4 non-zero B-splines in
+    columns offset[i] .. offset[i] + 3; the values are those SciPy stores, so
+    reading them here instead of through the sparse matrix changes no bit.
+    """
+    if _bspline_data_matrix is None:
+        return np.asarray(BSpline.design_matrix(x, t, 3)[rows, cols]).ravel()
+    data, offsets, _ = _bspline_data_matrix(x, t, 3, np.ones_like(x), False)
+    j = cols - offsets[rows]
+    inside = (j >= 0) & (j <= 3)
+    return np.where(inside, data[rows, np.clip(j, 0, 3)], 0.0)
+
+
+def _solve_banded_22(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.solve_banded((2, 2), ab, b)`` for float64 ``ab`` (5, n) and ``b`` (n,), n >= 2: the same LAPACK call."""
+    if not (np.isfinite(ab).all() and np.isfinite(b).all()):
+        raise ValueError("array must not contain infs or NaNs")
+    a2 = np.zeros((7, ab.shape[1]))
+    a2[2:, :] = ab
+    _, _, x, info = _GBSV(2, 2, a2, b, overwrite_ab=True, overwrite_b=False)
+    if info > 0:
+        raise np.linalg.LinAlgError("singular matrix")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}-th argument of internal gbsv")
+    return x
 
 
 def _divided_difference_coefficients(windows: np.ndarray) -> np.ndarray:
@@ -72,13 +109,12 @@ def smoothing_spline(x: np.ndarray, y: np.ndarray, w: np.ndarray, lam: float) ->
     if lam < 0.0:
         raise ValueError("Regularization parameter should be non-negative")
 
-    t = np.r_[[x[0]] * 3, x, [x[-1]] * 3]
+    t = np.concatenate((np.full(3, x[0]), x, np.full(3, x[-1])))
     # Design matrix in the B-spline basis, read at the entries SciPy reads.
-    X_bspl = BSpline.design_matrix(x, t, 3)
     d = np.arange(n - 4)
     rows = np.concatenate([1 + d, 2 + d, 3 + d, [0, 1, 1, 2, n - 3, n - 2, n - 2, n - 1]])
     cols = np.concatenate([3 + d, 3 + d, 3 + d, [0, 1, 2, 2, n - 1, n - 1, n, n + 1]])
-    vals = np.asarray(X_bspl[rows, cols]).ravel()
+    vals = _design_matrix_entries(x, t, rows, cols)
     m = n - 4
     B1, B2, B3 = vals[:m], vals[m : 2 * m], vals[2 * m : 3 * m]
     # Entries [0, 0], [1, 1], [1, 2], [2, 2], [-3, -3], [-2, -3], [-2, -2], [-1, -1] of SciPy's code.
@@ -108,13 +144,12 @@ def smoothing_spline(x: np.ndarray, y: np.ndarray, w: np.ndarray, lam: float) ->
     wE[:-2, -1] = _divided_difference_coefficients(x[None, -3:])[0] / w[-3:]
     wE *= 6
 
-    c = solve_banded((2, 2), X + lam * wE, y)
+    c = _solve_banded_22(X + lam * wE, y)
     # Back to the B-spline basis, eq. (2.2.10) [Zemlyanoy 2022].
-    c_ = np.r_[
-        c[0] * (t[5] + t[4] - 2 * t[3]) + c[1],
-        c[0] * (t[5] - t[3]) + c[1],
-        c[1:-1],
-        c[-1] * (t[-4] - t[-6]) + c[-2],
-        c[-1] * (2 * t[-4] - t[-5] - t[-6]) + c[-2],
-    ]
+    c_ = np.empty(n + 2)
+    c_[0] = c[0] * (t[5] + t[4] - 2 * t[3]) + c[1]
+    c_[1] = c[0] * (t[5] - t[3]) + c[1]
+    c_[2:-2] = c[1:-1]
+    c_[-2] = c[-1] * (t[-4] - t[-6]) + c[-2]
+    c_[-1] = c[-1] * (2 * t[-4] - t[-5] - t[-6]) + c[-2]
     return BSpline.construct_fast(t, c_, 3)

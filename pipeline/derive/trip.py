@@ -27,8 +27,8 @@ class DerivedTrip:
 
 
 def _float_nan(col: pl.Series) -> np.ndarray:
-    """A Float64 column as an array with NaN for null (``fill_null(nan)``; without a query when it has no null)."""
-    return col.to_numpy() if col.null_count() == 0 else col.fill_null(np.nan).to_numpy()
+    """A Float64 column as an array with NaN for null (``fill_null(nan)``; ``to_numpy`` gives NaN for null without a query)."""
+    return col.to_numpy() if col.null_count() == 0 or col.dtype == pl.Float64 else col.fill_null(np.nan).to_numpy()
 
 
 def derive_trip(frame: pl.DataFrame) -> DerivedTrip:

@@ -29,13 +29,14 @@ def trip_content_hash(trip: pl.DataFrame) -> str:
     # values' UTF-8 bytes as ``"\x1f".join(...).encode()`` does.
     text = [n for n, t in CONTRACT_SAMPLE_COLUMNS.items() if t == pl.String()]
     joined = ordered.select(pl.col(text).fill_null("\x00").str.join("\x1f")).row(0) if ordered.height else ("",) * len(text)
-    # Columns already int64 us / float64 without a null are read as they are; the others in one query.
+    # Columns already int64 us (without a null) / float64 are read as they are; the others in one query.
     numbers: dict[str, pl.Series] = {}
     ts = ordered["timestamp"]
     if ts.null_count() == 0 and isinstance(ts.dtype, pl.Datetime) and ts.dtype.time_unit == "us":
         numbers["timestamp"] = ts.cast(pl.Int64)
     floats = [n for n, t in CONTRACT_SAMPLE_COLUMNS.items() if n != "timestamp" and t != pl.String()]
-    numbers |= {n: ordered[n] for n in floats if ordered[n].dtype == pl.Float64 and ordered[n].null_count() == 0}
+    # Float64 with nulls too: ``to_numpy`` gives them the same NaN (0x7ff8000000000000) as ``fill_null(nan)``.
+    numbers |= {n: ordered[n] for n in floats if ordered[n].dtype == pl.Float64}
     rest = [
         *([] if "timestamp" in numbers else [pl.col("timestamp").dt.epoch("us").fill_null(-1)]),
         *(pl.col(n).fill_null(np.nan) for n in floats if n not in numbers),

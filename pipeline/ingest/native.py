@@ -9,6 +9,7 @@ counted; any other unparseable value becomes null and is counted.
 from __future__ import annotations
 
 import datetime as dt
+import functools
 import io
 import logging
 import re
@@ -260,6 +261,88 @@ def _count_by_trip(keys: pl.DataFrame, mask: pl.Series) -> list[tuple[str, str, 
     return list(got.iter_rows())
 
 
+_TS = _TMP + "timestamp"
+_TS_OUT_OF_RANGE = _TMP + "timestamp_out_of_range"
+
+ROW_RULES = ("bad_row:missing_key", "bad_row:vehicle_id_too_long", "bad_row:timestamp_out_of_range", "bad_row:timestamp", "bad_row:speed")
+"""The rules that drop a row, in the order a row is tested (it counts under the first that fails)."""
+
+
+def _expr_only(dtype: pl.DataType) -> bool:
+    """``_text_expr`` reads a column of this dtype as an expression (no literal of the file's values)."""
+    return isinstance(dtype, _TEXT_DTYPES) or dtype.is_integer() or dtype.is_float()
+
+
+def _column_exprs(schema: pl.Schema, raw: pl.DataFrame | None):
+    """The steps of ``to_contract``'s query for a schema: (cast, finite, suspects, levels_only, texts).
+
+    ``raw`` is needed only for a column ``_expr_only`` rejects.
+    """
+    cast: list[pl.Expr] = []  # text stripped and cast, and whether the file had a value
+    finite: list[pl.Expr] = []  # NaN and inf carry no measurement: missing
+    suspects: dict[str, pl.Expr] = {}  # name -> rows that may have lost a value (a superset, see below)
+    levels_only: list[pl.Expr] = []  # categories outside the levels: missing
+    texts: dict[str, pl.Expr] = {}  # name -> stripped text as read
+    for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
+        if name == "timestamp":
+            cast.append(pl.col(_TS).alias(name))
+            continue
+        if name not in schema:
+            cast.append(pl.lit(None, dtype).alias(name))
+            continue
+        src_dtype = schema[name]
+        was = _text_expr(raw, name, src_dtype).str.strip_chars()
+        texts[name] = was
+        if dtype == pl.String():
+            out = was.str.to_lowercase() if name in CATEGORICAL_LEVELS else was
+        else:
+            text_like = isinstance(src_dtype, (pl.String, pl.Categorical, pl.Enum))
+            out = was.cast(dtype, strict=False) if text_like else pl.col(name).cast(dtype, strict=False)
+            finite.append(pl.when(pl.col(name).is_finite()).then(pl.col(name)).otherwise(None).alias(name))
+        cast.append(out.alias(name))
+        if name in ("vehicle_id", "trip_id", "speed_kmh"):
+            continue  # these make the row unusable: counted once below, as bad_row
+        # A value is lost where the file had text (not null, not blank) and the
+        # typed value is null. The text is null exactly where the source is, so
+        # "source not null and typed null" holds every lost value; the few rows
+        # it holds are checked against the text below.
+        cast.append(pl.col(name).is_not_null().alias(f"{_TMP}present:{name}"))
+        suspect = pl.col(f"{_TMP}present:{name}") & pl.col(name).is_null()
+        if name in CATEGORICAL_LEVELS:
+            levels = CATEGORICAL_LEVELS[name]
+            suspect = suspect | (pl.col(name).is_not_null() & ~pl.col(name).is_in(levels))
+            levels_only.append(pl.when(pl.col(name).is_in(levels)).then(pl.col(name)).otherwise(None).alias(name))
+        suspects[name] = suspect.alias(f"{_TMP}suspect:{name}")
+    return cast, finite, suspects, levels_only, texts
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_column_exprs(schema_items: tuple):
+    """``_column_exprs`` of a schema whose columns are all ``_expr_only`` (a file's logs share a few schemas)."""
+    return _column_exprs(pl.Schema(dict(schema_items)), None)
+
+
+@functools.lru_cache(maxsize=64)
+def _row_rule_exprs(too_long: tuple[str, ...]) -> list[pl.Expr]:
+    """Per row, the index in ``ROW_RULES`` of its first failing rule (null if none), and its key with nulls as ``?``."""
+    masks = {
+        "bad_row:missing_key": pl.col("vehicle_id").is_null() | pl.col("trip_id").is_null(),
+        "bad_row:vehicle_id_too_long": pl.col("vehicle_id").is_in(list(too_long)),
+        "bad_row:timestamp_out_of_range": pl.col(_TS_OUT_OF_RANGE),
+        "bad_row:timestamp": pl.col("timestamp").is_null(),
+        "bad_row:speed": pl.col("speed_kmh").is_null(),
+    }
+    # Each row counted once, under its first failing rule.
+    first_rule = pl.when(False).then(pl.lit(None, pl.UInt8))
+    for k, name in enumerate(ROW_RULES):
+        first_rule = first_rule.when(masks[name]).then(pl.lit(k, pl.UInt8))
+    return [
+        first_rule.otherwise(None).alias(_TMP + "rule"),
+        pl.col("vehicle_id").fill_null("?").alias(_TMP + "v"),
+        pl.col("trip_id").fill_null("?").alias(_TMP + "t"),
+    ]
+
+
 def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Cast a raw frame to contract columns and dtypes, rejecting unusable rows.
 
@@ -288,45 +371,19 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
 
     # Per contract column: the typed value and, for the value checks, the rows
     # where a value present in the file may have been lost. One lazy query in
-    # steps, each on the columns the step before materialised.
-    cast: list[pl.Expr] = []  # text stripped and cast, and whether the file had a value
-    finite: list[pl.Expr] = []  # NaN and inf carry no measurement: missing
-    suspects: dict[str, pl.Expr] = {}  # name -> rows that may have lost a value (a superset, see below)
-    levels_only: list[pl.Expr] = []  # categories outside the levels: missing
-    texts: dict[str, pl.Expr] = {}  # name -> stripped text as read
+    # steps, each on the columns the step before materialised. The parsed
+    # timestamps and their range check come in as working columns, so the
+    # expressions depend on the file's schema only and are built once per
+    # schema (building them cost as much as a third of the query).
     schema = raw.schema
-    for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
-        if name == "timestamp":
-            cast.append(pl.lit(ts).alias(name))
-            continue
-        if name not in raw.columns:
-            cast.append(pl.lit(None, dtype).alias(name))
-            continue
-        src_dtype = schema[name]
-        was = _text_expr(raw, name, src_dtype).str.strip_chars()
-        texts[name] = was
-        if dtype == pl.String():
-            out = was.str.to_lowercase() if name in CATEGORICAL_LEVELS else was
-        else:
-            text_like = isinstance(src_dtype, (pl.String, pl.Categorical, pl.Enum))
-            out = was.cast(dtype, strict=False) if text_like else pl.col(name).cast(dtype, strict=False)
-            finite.append(pl.when(pl.col(name).is_finite()).then(pl.col(name)).otherwise(None).alias(name))
-        cast.append(out.alias(name))
-        if name in ("vehicle_id", "trip_id", "speed_kmh"):
-            continue  # these make the row unusable: counted once below, as bad_row
-        # A value is lost where the file had text (not null, not blank) and the
-        # typed value is null. The text is null exactly where the source is, so
-        # "source not null and typed null" holds every lost value; the few rows
-        # it holds are checked against the text below.
-        cast.append(pl.col(name).is_not_null().alias(f"{_TMP}present:{name}"))
-        suspect = pl.col(f"{_TMP}present:{name}") & pl.col(name).is_null()
-        if name in CATEGORICAL_LEVELS:
-            levels = CATEGORICAL_LEVELS[name]
-            suspect = suspect | (pl.col(name).is_not_null() & ~pl.col(name).is_in(levels))
-            levels_only.append(pl.when(pl.col(name).is_in(levels)).then(pl.col(name)).otherwise(None).alias(name))
-        suspects[name] = suspect.alias(f"{_TMP}suspect:{name}")
+    if all(_expr_only(schema[n]) for n in CONTRACT_SAMPLE_COLUMNS if n != "timestamp" and n in schema):
+        plan = _cached_column_exprs(tuple(schema.items()))
+    else:  # a column only _as_text reads rightly: its text comes as a literal of this file
+        plan = _column_exprs(schema, raw)
+    cast, finite, suspects, levels_only, texts = plan
+    source = pl.DataFrame([*raw.get_columns(), ts.alias(_TS), ts_out_of_range.alias(_TS_OUT_OF_RANGE)])
     extras = [c for c in raw.columns if c not in CONTRACT_SAMPLE_COLUMNS]
-    lf = raw.lazy().select(*cast, *extras)
+    lf = source.lazy().select(*cast, pl.col(_TS_OUT_OF_RANGE), *extras)
     if finite:
         lf = lf.with_columns(finite)
     if suspects:
@@ -336,23 +393,8 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     # The row rules (below), evaluated in the same query. A vehicle id too long
     # as a folder name: tested on the distinct ids, as read and stripped.
     distinct_ids = raw.select(texts["vehicle_id"].unique()).to_series().drop_nulls().to_list()
-    too_long = [v for v in distinct_ids if len(quote(v, safe="-_.")) > VEHICLE_ID_MAX_CHARS]
-    row_rules = {
-        "bad_row:missing_key": pl.col("vehicle_id").is_null() | pl.col("trip_id").is_null(),
-        "bad_row:vehicle_id_too_long": pl.col("vehicle_id").is_in(too_long),
-        "bad_row:timestamp_out_of_range": pl.lit(ts_out_of_range),
-        "bad_row:timestamp": pl.col("timestamp").is_null(),
-        "bad_row:speed": pl.col("speed_kmh").is_null(),
-    }
-    # Each row counted once, under its first failing rule.
-    first_rule = pl.when(False).then(pl.lit(None, pl.UInt8))
-    for k, mask in enumerate(row_rules.values()):
-        first_rule = first_rule.when(mask).then(pl.lit(k, pl.UInt8))
-    lf = lf.with_columns(
-        first_rule.otherwise(None).alias(_TMP + "rule"),
-        pl.col("vehicle_id").fill_null("?").alias(_TMP + "v"),
-        pl.col("trip_id").fill_null("?").alias(_TMP + "t"),
-    )
+    too_long = tuple(v for v in distinct_ids if len(quote(v, safe="-_.")) > VEHICLE_ID_MAX_CHARS)
+    lf = lf.with_columns(_row_rule_exprs(too_long))
     typed = lf.collect(engine="in-memory")  # the streaming engine costs ~0.3 ms more per query at this size
     n_suspect = [typed[f"{_TMP}suspect:{n}"].sum() for n in suspects]
     frame = pl.DataFrame([typed[c] for c in (*CONTRACT_SAMPLE_COLUMNS, *extras)])
@@ -392,7 +434,7 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
             .len()
             .sort("rule", maintain_order=True)
         )
-        names = list(row_rules)
+        names = ROW_RULES
         for k, v, t, n in counts.iter_rows():
             rejects.dropped[(v, t, names[k])] += n
     rejects.details.setdefault("bad_row:missing_key", "row without vehicle_id or trip_id")

@@ -40,6 +40,9 @@ class ProcessedTrip:
 
 def split_trips(frame: pl.DataFrame) -> list[tuple[str, str, pl.DataFrame]]:
     """(vehicle_id, trip_id, rows) per trip, in order of first appearance."""
+    vehicle, trip = frame["vehicle_id"], frame["trip_id"]
+    if frame.height and vehicle.n_unique() == 1 and trip.n_unique() == 1:  # most files hold one trip: no partition needed
+        return [(str(vehicle[0]), str(trip[0]), frame)]
     parts = frame.partition_by(["vehicle_id", "trip_id"], maintain_order=True, as_dict=True)
     return [(str(k[0]), str(k[1]), part) for k, part in parts.items()]
 
