@@ -19,6 +19,7 @@ The flow, in order:
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import logging
 import os
@@ -38,7 +39,7 @@ from pipeline.models.baseline import (
     baseline_battery_power_w,
     parameters_from_vehicle_row,
 )
-from pipeline.models.identify import IdentificationResult, block_index, identify_vehicle
+from pipeline.models.identify import BOUNDS, IdentificationResult, block_index, identify_vehicle
 from pipeline.store import db as store
 from pipeline.store.paths import predictions_dir
 
@@ -56,7 +57,7 @@ AUX_VARIATION_W = 50.0
 SAMPLE_QUERY = """
 select vehicle_id, trip_id, sample_index, segment_id, elapsed_s, dt_s, speed_mps, accel_mps2, grade_pct,
        altitude_smooth_m, battery_power_w, battery_voltage_v, battery_current_a, soc_pct, ambient_temp_c,
-       aux_power_w, road_surface, road_condition, drive_mode
+       aux_power_w, motor_torque_nm, road_surface, road_condition, drive_mode
 from samples
 order by vehicle_id, trip_id, sample_index
 """
@@ -98,6 +99,7 @@ class _VehicleData:
     free: tuple[str, ...]
     defaults: dict  # parameters taken as typical values, with the reason
     warnings: list[str]
+    torque_logged: bool = False  # motor torque on every sample: physics_residual's physics part uses it
 
 
 def _plan_vehicle(vehicle_id, row: dict | None, identify: str, has_battery: bool) -> tuple[dict, tuple, dict, list]:
@@ -129,25 +131,78 @@ def _plan_vehicle(vehicle_id, row: dict | None, identify: str, has_battery: bool
 
 
 def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResult | None:
-    """Identify ``vd.free`` on the vehicle's samples where ``mask`` (battery trips of the training folds)."""
-    known = {**vd.known, **vd.defaults}
-    if vd.free:
-        known = {**known, **dict.fromkeys(vd.free)}
+    """Identify ``vd.free`` on the vehicle's samples where ``mask`` (battery trips of the training folds).
+
+    When the vehicle table's mass is held fixed and an efficiency then stops
+    at its bound, the table's mass cannot be the mass moved: a curb mass
+    leaves out driver, measuring equipment and rotating parts (the BMW i3
+    recordings move about 1.3 x the 1195 kg curb mass by their logged motor
+    torque). Battery power cannot separate mass from drivetrain efficiency
+    (scaling m, CdA and eta_drive together leaves traction power unchanged),
+    so with a wrong fixed mass the efficiencies absorb the difference until
+    a bound stops them, and the fit goes wrong. The vehicle is then
+    identified again with the mass free, bounded below by the table's mass,
+    and the drivetrain efficiency at ``NOMINAL_DRIVETRAIN_EFFICIENCY``, as
+    when both are blank; that fit is kept when its regen efficiency is not
+    at a bound either.
+    """
+    first = _identify_once(vd, s, mask, vd.free, {})
+    if first is None or "mass_kg" in vd.free or "drivetrain_efficiency" not in vd.free or vd.known.get("mass_kg") is None:
+        return first
+    at_bound = [n for n in ("drivetrain_efficiency", "regen_efficiency") if any(w.startswith(f"{n} stopped at its bound") for w in first.warnings)]
+    if not at_bound:
+        return first
+    table_mass = float(vd.known["mass_kg"])
+    free = tuple("mass_kg" if n == "drivetrain_efficiency" else n for n in vd.free)
+    second = _identify_once(vd, s, mask, free, {"drivetrain_efficiency": NOMINAL_DRIVETRAIN_EFFICIENCY}, bounds={"mass_kg": (table_mass, BOUNDS["mass_kg"][1])})
+    # Kept only when it explains the data with physical efficiencies; otherwise the fixed mass
+    # was not what stopped them (Peugeot e-208: no altitude logged, the climb is missing).
+    if second is None or any(w.startswith("regen_efficiency stopped at its bound") for w in second.warnings):
+        return first
+    note = (
+        f"with the table's mass {table_mass:g} kg fixed, {' and '.join(at_bound)} stopped at a bound: mass identified instead "
+        f"(table mass as its lower bound), drivetrain_efficiency taken as {NOMINAL_DRIVETRAIN_EFFICIENCY}"
+    )
+    source = {**second.parameters.source, "drivetrain_efficiency": "default"}
+    return dataclasses.replace(second, parameters=dataclasses.replace(second.parameters, source=source), warnings=(note, *second.warnings))
+
+
+def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str, ...], fixed: dict, bounds: dict | None = None) -> IdentificationResult | None:
+    known = {**vd.known, **vd.defaults, **fixed}
+    if free:
+        known = {**known, **dict.fromkeys(free)}
     rows = vd.rows[mask]
     if rows.size == 0:
         return None
     trip_idx = np.unique(vd.trip_keys[mask], return_inverse=True)[1]
     blocks = block_index(trip_idx, s["segment_id"][rows], s["elapsed_s"][rows])
     dt_s = np.where(np.isfinite(s["battery_power_w"][rows]), s["dt_s"][rows], 0.0)
+    aux_w = s["aux_power_w"][rows]
     try:
-        return identify_vehicle(
+        ident = identify_vehicle(
             vd.vehicle_id, s["speed_mps"][rows], s["grade_pct"][rows], s["altitude_smooth_m"][rows],
-            s["battery_power_w"][rows], dt_s, blocks, known, int(trip_idx.max()) + 1, free=vd.free,
-            logged_aux_w=s["aux_power_w"][rows],
+            s["battery_power_w"][rows], dt_s, blocks, known, int(trip_idx.max()) + 1, free=free,
+            logged_aux_w=aux_w, bounds=bounds,
         )
     except ValueError as exc:
         log.warning("%s", exc)
         return None
+    if "auxiliary_power_w" not in free or not np.isfinite(aux_w).any() or dt_s.sum() <= 0:
+        return ident
+    # identify_vehicle took the logged HVAC power out of the battery power, so its
+    # auxiliary_power_w is only the constant remainder (electronics, pumps). The
+    # baseline's constant P_aux is the whole auxiliary load: add back the logged
+    # load's mean over the same samples (time-weighted, nulls as 0 as they were
+    # subtracted). Without this the baseline missed the mean HVAC power on every
+    # trip (BMW i3: 1.1 kW on average, 2.9 kW on TripB37).
+    mean_aux_w = float(np.sum(np.nan_to_num(aux_w) * dt_s) / np.sum(dt_s))
+    p = ident.parameters
+    total = VehicleParameters(**{**p.as_dict(), "auxiliary_power_w": p.auxiliary_power_w + mean_aux_w}, source=p.source)
+    intervals = dict(ident.intervals)
+    if "auxiliary_power_w" in intervals:
+        lo, hi = intervals["auxiliary_power_w"]
+        intervals["auxiliary_power_w"] = (lo + mean_aux_w, hi + mean_aux_w)
+    return dataclasses.replace(ident, parameters=total, intervals=intervals)
 
 
 def _params(vd: _VehicleData, ident: IdentificationResult | None) -> VehicleParameters:
@@ -223,7 +278,7 @@ def _remove_old_predictions(root: Path, keep: str) -> None:
 
 
 def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: FitSummary) -> dict[str, pl.DataFrame]:
-    s = {c: samples[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("segment_id", "elapsed_s", "dt_s", "speed_mps", "accel_mps2", "grade_pct", "altitude_smooth_m", "battery_power_w", "aux_power_w")}
+    s = {c: samples[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("segment_id", "elapsed_s", "dt_s", "speed_mps", "accel_mps2", "grade_pct", "altitude_smooth_m", "battery_power_w", "aux_power_w", "motor_torque_nm")}
     trip_key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
     trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
     code_of = {k: i for i, k in enumerate(trip_keys)}
@@ -243,7 +298,12 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     for vid in sorted(set(trips["vehicle_id"].to_list())):
         rows = np.flatnonzero(vehicle_s == vid)
         known, free, defaults, warnings = _plan_vehicle(vid, vehicles.get(vid), identify, bool(sample_batt[rows].any()))
-        vdata[vid] = _VehicleData(vid, rows, trip_key_s[rows], known, free, defaults, warnings)
+        # The torque powertrain needs its input on every trip it predicts, so it is the
+        # vehicle's physics part only when every sample of every trip carries a torque.
+        torque_logged = bool(rows.size) and bool(np.isfinite(s["motor_torque_nm"][rows]).all())
+        if torque_logged:
+            warnings = [*warnings, "motor torque logged on every sample: physics_residual's physics part is the powertrain fed by the measured shaft power"]
+        vdata[vid] = _VehicleData(vid, rows, trip_key_s[rows], known, free, defaults, warnings, torque_logged)
         out.warnings += [f"{vid}: {w}" for w in warnings]
 
     table = res.block_table(samples, np.zeros(samples.height))
@@ -270,7 +330,11 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     has_aux = np.isfinite(aux_logged)
 
     def physics_part(base: np.ndarray, train_mask: np.ndarray) -> np.ndarray:
-        """Baseline plus the logged auxiliary power's departure from its training mean.
+        """The physics part of physics_residual: the baseline plus the logged auxiliary power's departure from its training mean.
+
+        For a vehicle whose logger measures the motor torque on every sample,
+        it is instead the torque powertrain (``residual.TorquePowertrain``)
+        fitted on the training samples, plus the logged auxiliary power.
 
         Where a logger measures the HVAC power, that power reaches the battery
         one to one: the physics part of physics_residual uses it as an input
@@ -280,6 +344,12 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         out = base.copy()
         for vd in vdata.values():
             r = vd.rows
+            if vd.torque_logged:
+                t = train_mask[r]
+                tp = res.fit_torque_powertrain(s["motor_torque_nm"][r][t], s["speed_mps"][r][t], s["battery_power_w"][r][t], dt_s[r][t], aux_logged[r][t])
+                if tp is not None:
+                    out[r] = res.torque_battery_power_w(s["motor_torque_nm"][r], s["speed_mps"][r], tp, np.nan_to_num(aux_logged[r]))
+                    continue
             m = has_aux[r] & train_mask[r]
             if not m.any():
                 continue

@@ -106,12 +106,15 @@ def identify_vehicle(
     n_trips: int,
     free: tuple[str, ...] | None = None,
     logged_aux_w: np.ndarray | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
 ) -> IdentificationResult:
     """Identify the parameters that ``known`` leaves as None (or ``free``, if given).
 
     ``logged_aux_w``, where a logger measures the auxiliary (HVAC) power, is
     taken as a known load: it is subtracted from the battery power, and
     ``auxiliary_power_w`` is then the constant remainder (electronics, pumps).
+    ``bounds`` overrides entries of ``BOUNDS`` (e.g. a curb mass as the lower
+    bound of the mass moved).
 
     Needs per-sample arrays of one vehicle's trips with battery data, in trip
     and time order; ``dt_s`` is 0 at the end of each segment (so increments
@@ -181,8 +184,10 @@ def identify_vehicle(
         raise ValueError(f"{vehicle_id}: only {int(usable.sum())} blocks of {BLOCK_S:g} s with battery data; need {need} to identify {', '.join(names)}")
 
     x0 = np.array([STARTING_VALUES[n] for n in names])
-    lo = np.array([BOUNDS[n][0] for n in names])
-    hi = np.array([BOUNDS[n][1] for n in names])
+    limits = {**BOUNDS, **(bounds or {})}
+    lo = np.array([limits[n][0] for n in names])
+    hi = np.array([limits[n][1] for n in names])
+    x0 = np.clip(x0, lo, hi)
     fit = least_squares(residual, x0, bounds=(lo, hi), x_scale="jac", method="trf")
     theta = fit.x
 

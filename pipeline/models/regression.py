@@ -16,14 +16,18 @@ one such model, kept deliberately readable: ordinary least squares
 - one intercept per vehicle (fixed effects): a van and a hatchback differ
   far more than any trip feature can say,
 
-with heteroscedasticity-robust HC3 standard errors. A feature with no
+with heteroscedasticity-robust HC3 standard errors. Where a logger measures
+the auxiliary (HVAC) power, its energy per distance (``OFFSET``) reaches the
+battery one to one: it is an offset with coefficient 1, taken off the target
+before the fit and added back to the prediction, rather than a coefficient
+that a small fleet (BMW i3: 6 training trips, 1 coefficient) cannot afford. A feature with no
 variation in the training trips is dropped (and listed), so a fleet driven
 only in summer does not get a temperature coefficient it cannot know.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
@@ -42,6 +46,7 @@ FEATURES = (
     "rough_surface_share_pct",
 )
 TARGET = "kwh_per_100km"
+OFFSET = "aux_kwh_per_100km"
 
 
 def trip_features(trips: pl.DataFrame) -> pl.DataFrame:
@@ -50,6 +55,9 @@ def trip_features(trips: pl.DataFrame) -> pl.DataFrame:
     return trips.select(
         "vehicle_id",
         "trip_id",
+        # Logged auxiliary (HVAC) energy per distance: it reaches the battery one to one, and
+        # it is a logged input, not the battery measurement (BMW i3: 0.3-6.5 kWh/100 km).
+        (pl.col("aux_power_mean_w") * pl.col("duration_s") / 3.6e6 / km * 100.0).alias("aux_kwh_per_100km"),
         pl.col("mean_moving_speed_kmh"),
         (pl.col("mean_moving_speed_kmh") ** 2).alias("mean_moving_speed_kmh_sq"),
         pl.col("pke_mps2"),
@@ -72,6 +80,7 @@ class RegressionFit:
     n_trips: int
     r_squared: float
     result: object  # statsmodels results, for prediction
+    offset_fill: dict = field(default_factory=dict)  # vehicle -> mean logged aux offset [kWh/100 km] of its training trips
 
 
 def _matrix(features: pl.DataFrame, names, fill, vehicles: tuple[str, ...] = ()):
@@ -82,8 +91,28 @@ def _matrix(features: pl.DataFrame, names, fill, vehicles: tuple[str, ...] = ())
     return sm.add_constant(x, has_constant="add")
 
 
+def _offset(features: pl.DataFrame, fill: dict[str, float]) -> np.ndarray:
+    """Logged auxiliary energy per distance [kWh/100 km] per row.
+
+    A trip without the log takes its vehicle's training mean (``fill``; 0 for
+    a vehicle that never logs it): the synthetic loggers, for one, record the
+    HVAC power only on trips with battery data.
+    """
+    if OFFSET not in features.columns:
+        return np.zeros(features.height)
+    vehicle_mean = features["vehicle_id"].replace_strict(fill, default=0.0, return_dtype=pl.Float64)
+    return features[OFFSET].fill_nan(None).fill_null(vehicle_mean).to_numpy()
+
+
+def _offset_fill(features: pl.DataFrame) -> dict[str, float]:
+    if OFFSET not in features.columns:
+        return {}
+    means = features.group_by("vehicle_id").agg(pl.col(OFFSET).fill_nan(None).mean())
+    return {v: float(m) for v, m in means.iter_rows() if m is not None}
+
+
 def fit_regression(features: pl.DataFrame, target: np.ndarray) -> RegressionFit:
-    """OLS with HC3 errors on trips with a measured consumption."""
+    """OLS with HC3 errors on trips with a measured consumption (net of the logged auxiliary offset)."""
     usable = []
     dropped = []
     fill = {}
@@ -101,16 +130,17 @@ def fit_regression(features: pl.DataFrame, target: np.ndarray) -> RegressionFit:
         dropped += usable[max_features:]
         usable = usable[:max_features]
     x = _matrix(features, usable, fill, vehicles)
-    result = sm.OLS(np.asarray(target, float), x).fit(cov_type="HC3")
+    offset_fill = _offset_fill(features)
+    result = sm.OLS(np.asarray(target, float) - _offset(features, offset_fill), x).fit(cov_type="HC3")
     names = ("const", *usable, *[f"vehicle[{v}]" for v in vehicles[1:]])
     ci = np.asarray(result.conf_int())
     coef = {
         nm: (float(result.params[i]), float(result.bse[i]), float(ci[i, 0]), float(ci[i, 1]), float(result.pvalues[i]))
         for i, nm in enumerate(names)
     }
-    return RegressionFit(tuple(usable), tuple(dropped), coef, fill, vehicles, n, float(result.rsquared), result)
+    return RegressionFit(tuple(usable), tuple(dropped), coef, fill, vehicles, n, float(result.rsquared), result, offset_fill)
 
 
 def predict_regression(fit: RegressionFit, features: pl.DataFrame) -> np.ndarray:
     """Predicted consumption [kWh/100 km] per row."""
-    return np.asarray(fit.result.predict(_matrix(features, fit.features, fit.fill_values, fit.vehicles)))
+    return np.asarray(fit.result.predict(_matrix(features, fit.features, fit.fill_values, fit.vehicles))) + _offset(features, fit.offset_fill)

@@ -9,6 +9,12 @@ road surface and condition, drive mode, and the logged auxiliary power when
 the logger has it. It is trained with whole trips held out
 (``GroupKFold``), so every stored prediction of a trip with battery data
 comes from a model that never saw that trip.
+
+Where a logger measures the motor torque on every trip of a vehicle, the
+physics part is not the road-load baseline but the powertrain fed by the
+measured shaft power (``TorquePowertrain``): the wheel work is then
+measured, with whatever payload, rolling resistance in the cold, wind and
+grade the trip had, and only the conversion to battery power is identified.
 """
 
 from __future__ import annotations
@@ -80,6 +86,61 @@ def block_table(samples: pl.DataFrame, residual_w: np.ndarray) -> BlockTable:
         trip_key=grouped["trip_key"].to_numpy(),
         sample_block=sample_block,
     )
+
+
+@dataclass(frozen=True)
+class TorquePowertrain:
+    """Battery power from the logged motor torque, identified on training trips.
+
+    The motor's shaft power is T omega = T v G / r (gear ratio G, wheel radius
+    r); the baseline powertrain (physics_catalogue.md; seed 000 eqs. (1)-(5))
+    divides it by eta_drive in traction and multiplies it by eta_regen in
+    regen. G / r is seldom in the vehicle table, so the two products are
+    identified as they enter:
+
+        P_batt = k_traction (T v)+ + k_regen (T v)- + P_const + P_aux,logged
+
+    with k_traction = G / (r eta_drive) and k_regen = G eta_regen / r, both in
+    W per (N m * m/s) = 1/m, and P_const the constant auxiliary load the logger
+    does not measure. BMW i3 (G = 9.665, r = 0.35 m): k_traction 29.6 /m,
+    i.e. eta_drive = 27.6 / 29.6 = 0.93.
+    """
+
+    traction_per_m: float
+    regen_per_m: float
+    constant_w: float
+    n_samples: int
+
+
+def torque_battery_power_w(motor_torque_nm, speed_mps, p: TorquePowertrain, logged_aux_w=0.0):
+    """Battery power [W], + = discharge, from motor torque [N m] and speed [m/s] (``TorquePowertrain``).
+
+    >>> p = TorquePowertrain(30.0, 28.0, 800.0, 0)
+    >>> float(torque_battery_power_w(100.0, 10.0, p))  # 30 /m * 100 N m * 10 m/s + 800 W
+    30800.0
+    """
+    tv = np.asarray(motor_torque_nm, dtype=float) * np.asarray(speed_mps, dtype=float)
+    return p.traction_per_m * np.maximum(tv, 0.0) + p.regen_per_m * np.minimum(tv, 0.0) + p.constant_w + logged_aux_w
+
+
+def fit_torque_powertrain(motor_torque_nm, speed_mps, battery_power_w, dt_s, logged_aux_w=None) -> TorquePowertrain | None:
+    """Least squares of battery power (net of logged auxiliary power) on (T v)+, (T v)- and 1, weighted by dt.
+
+    Samples with a null in any input are left out; None when fewer than 600
+    remain (ten minutes at 1 Hz) or when either torque direction is missing.
+    """
+    t = np.asarray(motor_torque_nm, float)
+    v = np.asarray(speed_mps, float)
+    y = np.asarray(battery_power_w, float) - (np.nan_to_num(np.asarray(logged_aux_w, float)) if logged_aux_w is not None else 0.0)
+    w = np.asarray(dt_s, float)
+    ok = np.isfinite(t) & np.isfinite(v) & np.isfinite(y) & (w > 0)
+    tv = t[ok] * v[ok]
+    if ok.sum() < 600 or not ((tv > 0).any() and (tv < 0).any()):
+        return None
+    sw = np.sqrt(w[ok])
+    x = np.column_stack([np.maximum(tv, 0.0), np.minimum(tv, 0.0), np.ones(tv.size)])
+    coef = np.linalg.lstsq(x * sw[:, None], y[ok] * sw, rcond=None)[0]
+    return TorquePowertrain(float(coef[0]), float(coef[1]), float(coef[2]), int(ok.sum()))
 
 
 def new_learner(seed: int = 0) -> HistGradientBoostingRegressor:

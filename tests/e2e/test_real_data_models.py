@@ -2,7 +2,8 @@
 
 The recorded figures (docs/model_accuracy.md) come from `evpipe fit` with
 parameters identified from the data alone (only the mass of the BMW and the
-Peugeot comes from their spec sheets). Margins are 2 points: the fit is
+Peugeot comes from their spec sheets, and the BMW's is replaced by an
+identified one when it drives an efficiency to its bound). Margins are 2 points: the fit is
 deterministic, so a larger change is a change in the models.
 """
 
@@ -16,23 +17,25 @@ from pipeline.store.query import run_query
 
 pytestmark = pytest.mark.real_data
 
-# adapter, folder, recorded held-out MAPE of physics_residual [%], recorded MAPE of baseline [%]
+# adapter, folder, recorded held-out MAPE of physics_residual [%], of baseline [%], recorded max abs error of physics_residual [%]
 RECORDED = [
-    ("bmw-i3-tum", "bmw_i3_tum", 15.5, 21.3),
-    ("motives-gecr", "motives_lab_gecr", 4.0, 6.4),
-    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 20.6, 22.3),
+    ("bmw-i3-tum", "bmw_i3_tum", 2.4, 19.2, 5.0),
+    ("motives-gecr", "motives_lab_gecr", 4.0, 6.4, 22.2),
+    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 20.6, 22.3, 51.8),
 ]
 MARGIN_PCT = 2.0
 
 
-@pytest.mark.parametrize("adapter, folder, physics_residual_mape, baseline_mape", RECORDED, ids=[r[0] for r in RECORDED])
-def test_heldout_accuracy_on_real_data(real_data, tmp_path, adapter, folder, physics_residual_mape, baseline_mape):
+@pytest.mark.parametrize("adapter, folder, physics_residual_mape, baseline_mape, physics_residual_max", RECORDED, ids=[r[0] for r in RECORDED])
+def test_heldout_accuracy_on_real_data(real_data, tmp_path, adapter, folder, physics_residual_mape, baseline_mape, physics_residual_max):
     db = tmp_path / "real.duckdb"
     run.ingest(real_data / folder, db, source=adapter, progress=False)
     fit(db)
     summary = dict(run_query(db, "select model, trip_energy_mape_pct from model_summary where vehicle_id is null").rows())
-    print(adapter, {k: round(v, 2) for k, v in summary.items()})
+    worst = dict(run_query(db, "select model, max_abs_error_pct from model_summary where vehicle_id is null").rows())
+    print(adapter, {k: round(v, 2) for k, v in summary.items()}, "max", {k: round(v, 2) for k, v in worst.items()})
     assert summary["physics_residual"] <= physics_residual_mape + MARGIN_PCT
+    assert worst["physics_residual"] <= physics_residual_max + MARGIN_PCT
     assert summary["baseline"] <= baseline_mape + MARGIN_PCT
     assert summary["physics_residual"] <= summary["baseline"] + 1e-9
     rows = run_query(db, "select heldout from trip_predictions").to_series().to_list()
