@@ -7,7 +7,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint format bench bench-dashboard browser clean sample-data bench-fit bench-diagnosis bench-diagnosis-speed bench-real-aux
+.PHONY: setup bytecode demo test lint format bench bench-dashboard browser clean sample-data bench-fit bench-diagnosis bench-diagnosis-speed bench-real-aux
 
 setup: $(STAMP)
 
@@ -16,7 +16,14 @@ $(STAMP): pyproject.toml
 	@$(PY) -m pip install -q --disable-pip-version-check uv || true
 	@if [ -x $(VENV)/bin/uv ]; then $(VENV)/bin/uv pip install -q --python $(PY) -e ".[test]"; \
 	 else $(PY) -m pip install -q --disable-pip-version-check -e ".[test]"; fi
+	@# byte-compile once: with PYTHONDONTWRITEBYTECODE set (as on CI machines) every
+	@# process would otherwise recompile ~1000 modules, 1.5 s per CLI call
+	@$(PY) -m compileall -q -j 2 $(VENV)/lib >/dev/null 2>&1 || true
 	@touch $(STAMP)
+
+# the project's own modules, recompiled only where a source is newer than its .pyc
+bytecode: setup
+	@$(PY) -m compileall -q -j 2 pipeline dashboards benchmarks >/dev/null 2>&1 || true
 
 # Debian's Chromium and ChromeDriver for the browser tests, installed when missing.
 browser:
@@ -26,10 +33,10 @@ browser:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium chromium-driver >/dev/null; \
 	fi
 
-demo: setup
+demo: setup bytecode
 	$(VENV)/bin/evpipe demo
 
-test: setup browser
+test: setup bytecode browser
 	$(VENV)/bin/ruff check pipeline dashboards tests benchmarks
 	$(PY) -m pytest -q
 
@@ -48,22 +55,22 @@ clean:
 
 # Benchmarks print tables (not pass/fail). BENCH_SIZES="1e6 1e7 5e7" for the full scale run.
 BENCH_SIZES ?= 1e6
-bench: setup
+bench: setup bytecode
 	$(PY) -m benchmarks.bench_pipeline --sizes $(BENCH_SIZES)
 
-bench-dashboard: setup
+bench-dashboard: setup bytecode
 	$(PY) -m benchmarks.bench_dashboard_analysis
 	$(PY) -m benchmarks.bench_dashboard_diagnosis_sql
 	$(PY) -m benchmarks.bench_dashboard_explorer
 
-bench-fit: setup
+bench-fit: setup bytecode
 	$(PY) -m benchmarks.bench_fit --samples 1000000
 
-bench-diagnosis-speed: setup
+bench-diagnosis-speed: setup bytecode
 	$(PY) -m benchmarks.bench_diagnosis_speed
 
-bench-real-aux: setup
+bench-real-aux: setup bytecode
 	$(PY) -m benchmarks.bench_real_hidden_aux
 
-bench-diagnosis: setup
+bench-diagnosis: setup bytecode
 	$(PY) -m benchmarks.bench_diagnosis --seeds 1 2 3

@@ -33,7 +33,9 @@ EFFECTS = (
 SCALAR_KEYS = {
     "regen_low_speed_cutoff": "cutoff_speed_kmh", "regen_soc_limit": "soc_threshold_pct", "regen_power_limit": "max_regen_power_kw",
     "auxiliary_load": "aux_power_w_at_0c", "rotational_inertia": "mass_factor", "rolling_temperature": "cr_at_0c",
+    "air_density": "rho_kg_m3_at_0c",
 }
+TRUTH_KEYS = {"air_density": "air_density_kg_m3_at_0c_500m"}  # the key states rho at 500 m, the fleets' altitude
 
 
 def true_energy_no_battery(sim, db) -> pl.DataFrame:
@@ -57,7 +59,7 @@ def cell(effect: str, seed: int, tmp: Path, n_vehicles: int, trips: int) -> dict
     truth_e = true_energy_no_battery(sim, db)
     pred = pl.DataFrame(d.trip_rows).join(truth_e, on=["vehicle_id", "trip_id"])
     mape = {m: float(((pred.filter(pl.col("model") == m)["energy_kwh_predicted"] / pred.filter(pl.col("model") == m)["true_kwh"] - 1).abs() * 100).mean()) for m in ("baseline", "diagnosed")}
-    row = {"effect": effect, "seed": seed, "findings": ",".join(names) or "-", "detected": None, "rank": None, "param_err": None, "mape_before": mape["baseline"], "mape_after": mape["diagnosed"], "seconds": t_diag}
+    row = {"effect": effect, "seed": seed, "findings": ",".join(names) or "-", "detected": None, "rank": None, "param_err": None, "in_ci": None, "mape_before": mape["baseline"], "mape_after": mape["diagnosed"], "seconds": t_diag}
     if effect == "none":
         row["detected"] = not names
         return row
@@ -66,10 +68,13 @@ def cell(effect: str, seed: int, tmp: Path, n_vehicles: int, trips: int) -> dict
     row["rank"] = names.index(wanted[0]) + 1 if wanted[0] in names else None
     k = SCALAR_KEYS.get(wanted[0])
     if k and wanted[0] in names:
-        got = rep["findings"][names.index(wanted[0])]["parameters"].get(k)
-        true = next(e for e in key if e["effect"] == wanted[0])["parameters"].get(k)
+        f = rep["findings"][names.index(wanted[0])]
+        got = f["parameters"].get(k)
+        true = next(e for e in key if e["effect"] == wanted[0])["parameters"].get(TRUTH_KEYS.get(wanted[0], k))
         if got is not None and true:
             row["param_err"] = f"{got:.4g} vs {true:.4g}"
+            ci = f["evidence"].get("intervals_95pct", {}).get(k)
+            row["in_ci"] = None if ci is None else bool(ci[0] <= true <= ci[1])
     return row
 
 
@@ -86,9 +91,12 @@ def main() -> None:
             for s in args.seeds:
                 r = cell(e, s, Path(tmp), args.vehicles, args.trips)
                 rows.append(r)
-                print(f"{r['effect']:<24} seed {r['seed']:<3} detected {str(r['detected']):<5} rank {str(r['rank']):<4} param {str(r['param_err']):<24} MAPE {r['mape_before']:6.2f} -> {r['mape_after']:6.2f} %  findings {r['findings']}  ({r['seconds']:.1f} s)", flush=True)
+                print(f"{r['effect']:<24} seed {r['seed']:<3} detected {str(r['detected']):<5} rank {str(r['rank']):<4} param {str(r['param_err']):<24} in 95 % CI {str(r['in_ci']):<5} MAPE {r['mape_before']:6.2f} -> {r['mape_after']:6.2f} %  findings {r['findings']}  ({r['seconds']:.1f} s)", flush=True)
     det = np.mean([bool(r["detected"]) for r in rows])
     print(f"detected {det * 100:.0f} % of {len(rows)} cells")
+    cov = [r["in_ci"] for r in rows if r["in_ci"] is not None]
+    if cov:
+        print(f"true parameter inside the 95 % interval in {sum(cov)} of {len(cov)} cells with an interval")
 
 
 if __name__ == "__main__":

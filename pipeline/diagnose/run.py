@@ -35,10 +35,16 @@ log = logging.getLogger(__name__)
 
 FOLDS = 5
 MAX_FINDINGS = 6
+FEW_TRIPS = 10  # below this many acting trips the null decides (and a near miss is listed whatever its p)
+PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
+# ... and the least it must explain: on a handful of trips a few mis-modelled hard brakes can
+# beat every null by a fraction of a percent (seen: a 90 kW regen cap taking 0.3 % of an
+# inertia residual), a concentrated real effect explains far more (SOC limit on 3 trips: 7 %)
+FEW_TRIPS_MIN_GAIN_PCT = 1.0
 
 SAMPLE_QUERY = """
 select vehicle_id, trip_id, sample_index, segment_id, elapsed_s, dt_s, speed_mps, accel_mps2, grade_pct,
-       battery_power_w, soc_pct, ambient_temp_c, heading_deg, road_surface, road_condition, distance_m
+       battery_power_w, soc_pct, ambient_temp_c, heading_deg, altitude_smooth_m, road_surface, road_condition, distance_m
 from samples order by vehicle_id, trip_id, sample_index
 """
 
@@ -157,8 +163,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         v=v, a=a, grade_pct=g, temp_c=num("ambient_temp_c"), soc_pct=num("soc_pct"), heading_deg=num("heading_deg"),
         surface=samples["road_surface"].fill_null("").to_numpy().astype(str), condition=samples["road_condition"].fill_null("").to_numpy().astype(str),
         mass_kg=pv["mass_kg"], cr=pv["rolling_coefficient"], cda_m2=pv["drag_area_m2"], eta_drive=pv["drivetrain_efficiency"], eta_regen=pv["regen_efficiency"],
-        wheel_w=wheel, trip=trip_s,
+        wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"),
     )
+    ctx = _context(vp, st)
     p_meas = num("battery_power_w")
     dt_s = num("dt_s")
     batt_s = has_batt[trip_s] & np.isfinite(p_meas)
@@ -206,6 +213,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 hi.append(bounds[1])
         if cols:
             base_groups.append(sel.Group(f"base:{vid}", block_cols(np.column_stack(cols)), np.array(lo), np.array(hi)))
+    # Grade from smoothed GPS altitude is attenuated (a smoothing spline flattens the slopes,
+    # about 4 % on the project's fleets) and, through the asymmetric drivetrain, that leaves a
+    # grade-shaped residual that a mass term (payload) would otherwise take. A fleet-wide
+    # scale of the grade term, fitted with every candidate, absorbs it.
+    base_groups.append(sel.Group("base:grade_scale", block_cols(st.drivetrain(st.grade_w)[:, None]), np.array([-0.2]), np.array([0.2])))
 
     n_trips = len(trip_keys)
     e_meas = np.array([r if r is not None else np.nan for r in trips["energy_kwh_measured"].to_list()])
@@ -252,11 +264,22 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             if sse < best_sse:
                 best, best_sse = th, sse
         # Profile interval: thresholds whose SSE lies within chi2(1, 95 %) of the best, with the
-        # residual variance per unit weight estimated at the best (blocks taken as independent).
+        # residual variance per unit weight estimated at the best. Blocks of one trip share
+        # their grade and filter errors, so the variance is inflated by the design effect of
+        # the term's coefficient (trip-clustered over naive variance, at least 1).
         n_eff = max(rows.size - X.shape[1], 1)
-        limit = best_sse * (1.0 + 3.84 / n_eff)
+        grp_best, _ = candidate_groups(term, st, best)
+        deff = sel.design_effect([*current, grp_best], rows, blocks)
+        limit = best_sse * (1.0 + 3.84 * deff / n_eff)
         inside = [t for t, v in profile if v <= limit]
-        profiles[term.effect] = (min(inside), max(inside))
+        # the grid's resolution bounds what the profile can say: one step either side (a
+        # quantised covariate, e.g. SOC logged in 0.5 % steps, gives every threshold up to
+        # the next logged value the same columns)
+        grid = list(term.grid)
+        i, j = grid.index(min(inside)), grid.index(max(inside))
+        step_lo = grid[i] - grid[i - 1] if i > 0 else (grid[1] - grid[0] if len(grid) > 1 else 0.0)
+        step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
+        profiles[term.effect] = (min(inside) - step_lo, max(inside) + step_hi)
         return best
 
     def pseudo_trips():
@@ -273,6 +296,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 mapping[u] = base_code + int(lab)
         return np.array([mapping[u] for u in unit])
 
+    def null_group(term, th):
+        """The term with its own covariate scrambled (terms.py ``null_kind``), a fresh draw per call."""
+        if term.per_trip:
+            return candidate_groups(term, st, th, trip_grouping=pseudo_trips())[0]
+        if term.null_field == "columns":
+            return _shifted_columns_group(term, st, th, rng, block_cols)
+        return candidate_groups(term, _scramble(st, term.null_field, term.null_kind, rng), th)[0]
+
+    n_fitted_trips = int((fold_t >= 0).sum())
     current = list(base_groups)
     sc_folds = sel.score(current, blocks, "folds", n_trips)
     baseline_metrics = metrics(sel.heldout_predictions([], blocks, "folds"))
@@ -291,14 +323,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
             before = sc_halves if scheme == "halves" else sc_folds
             after = sel.score([*current, grp], blocks, scheme, n_trips)
-            if term.per_trip:
-                null_grp, _ = candidate_groups(term, st, th, trip_grouping=pseudo_trips())
-            elif term.null_field == "columns":
-                null_grp = _shifted_columns_group(term, st, th, rng, block_cols)
-            else:
-                null_grp, _ = candidate_groups(term, _scramble(st, term.null_field, term.null_kind, rng), th)
-            after_null = sel.score([*current, null_grp], blocks, scheme, n_trips)
-            gain, gain_null = sel.gain_pct(before, after), sel.gain_pct(before, after_null)
+            gain = sel.gain_pct(before, after)
+            gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
             # significance over the trips where the term acts at all
             act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
             active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
@@ -307,10 +333,34 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             results.append((term, th, grp, after, gain, gain_null, pval))
             log.info("%-24s gain %6.2f %%  null %6.2f %%  p %.1e  threshold %s", term.effect, gain, gain_null, pval, th)
         eligible = [r for r in results if sel.accepted(r[4], r[5], r[6], per_trip=r[0].per_trip)]
+        # A candidate acting on fewer than FEW_TRIPS trips cannot reach MAX_P in a signed-rank
+        # test whatever its size (3 trips: p >= 0.125). Then the null itself decides: the gain
+        # must beat each of PERMUTATIONS fresh nulls by the same margin and factor (permutation
+        # p = 1 / (PERMUTATIONS + 1)) and explain at least FEW_TRIPS_MIN_GAIN_PCT. Only in a
+        # fleet of FEW_TRIPS battery trips or more: scrambling 4 trips has only 9 distinct
+        # derangements, so 49 draws would not be 49 nulls. Tried only where it would lead the
+        # round, as it is costly.
+        best_gain = max((r[4] for r in eligible), default=-np.inf)
+        for k, r in sorted(enumerate(results), key=lambda kr: -kr[1][4]):
+            term, th, grp, after, gain, gain_null, pval = r
+            if gain <= best_gain:
+                break
+            if r in eligible or n_active_trips[term.effect] >= FEW_TRIPS or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
+                continue
+            scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
+            before = sc_halves if scheme == "halves" else sc_folds
+            nulls = [gain_null]
+            while len(nulls) <= PERMUTATIONS and sel.accepted(gain, max(nulls), 0.0, per_trip=term.per_trip):
+                nulls.append(sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips)))  # stops at the first null it fails to beat
+            log.info("%-24s on %d trips: best of %d nulls %.2f %%", term.effect, n_active_trips[term.effect], len(nulls), max(nulls))
+            if sel.accepted(gain, max(nulls), 0.0, per_trip=term.per_trip):
+                results[k] = (term, th, grp, after, gain, max(nulls), 1.0 / (len(nulls) + 1))
+                eligible.append(results[k])
+                break
         if not eligible:
             break
         # Eligible means it beats its own null; among those, the one that explains most goes first.
-        eligible.sort(key=lambda r: r[4], reverse=True)
+        eligible.sort(key=lambda r: r[4] - max(r[5], 0.0), reverse=True)
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
         before_m = metrics(sel.score(current, blocks, _scheme(current), n_trips).pred)
@@ -360,25 +410,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 c[mine & ~fitted_trip[trips_in]] = c[known_rows].mean(axis=0)
         coef_pred[offsets[i] : offsets[i + 1]] = c.ravel()
 
-    # 95 % intervals of the linear coefficients: OLS (statsmodels, HC1) on the final blocks
+    # 95 % intervals of the linear coefficients: standard errors from OLS (statsmodels) on the
+    # final blocks, clustered by trip (blocks of a trip share grade and filter errors), around
+    # the bounded estimates that the report states
     coef_ci = {}
     if current and rows.size:
-        import statsmodels.api as sm
-
-        Xf = np.hstack([gg.X for gg in current])[rows]
-        wts = np.sqrt(blocks.dur[rows])
-        live = np.sqrt(np.mean((Xf * wts[:, None]) ** 2, axis=0)) > 0
-        try:
-            ols = sm.OLS(y[rows] * wts, Xf[:, live] * wts[:, None]).fit(cov_type="HC1")
-            ci_live = np.asarray(ols.conf_int())
-            ci = np.full((Xf.shape[1], 2), np.nan)
-            ci[live] = ci_live
+        se = sel.clustered_se(current, rows, blocks)
+        if se is not None:
+            ci = np.column_stack([coef_all - 1.96 * se, coef_all + 1.96 * se])
             for i, gg in enumerate(current):
                 coef_ci[id(gg)] = ci[offsets[i] : offsets[i + 1]]
-        except Exception as exc:  # an ill-conditioned design leaves the intervals out, not the finding
-            log.warning("no coefficient intervals: %s", exc)
 
-    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, vp, n_active_trips)
+    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips)
 
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
@@ -389,7 +432,6 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
-            ctx = {"aux_w": float(np.mean([p.auxiliary_power_w for p in vp.values()])), "cr": float(np.mean([p.rolling_coefficient for p in vp.values()]))}
             params_ = term.parameters(names, th, ctx)
             intervals = {}
             ci = coef_ci.get(id(grp))
@@ -398,7 +440,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 hi_p = term.parameters(dict(zip(term.names, ci[:, 1].tolist(), strict=True)), th, ctx)
                 for name_p, val in params_.items():
                     a, b = lo_p.get(name_p), hi_p.get(name_p)
-                    if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p != term.threshold_name:
+                    if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p != term.threshold_name and a != b:
                         intervals[name_p] = [float(f"{min(a, b):.4g}"), float(f"{max(a, b):.4g}")]
             if term.threshold_name and term.effect in profiles:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
@@ -511,16 +553,25 @@ def _shifted_columns_group(term, st: State, th, rng, block_cols):
     return sel.Group(term.effect, block_cols(Xs), lo, hi)
 
 
+def _context(vp: dict[str, VehicleParameters], st: State) -> dict:
+    """Fleet figures the terms' parameters are stated at: mean aux power and Cr, median altitude."""
+    z = st.altitude_m[np.isfinite(st.altitude_m)] if st.altitude_m is not None else np.zeros(0)
+    return {
+        "aux_w": float(np.mean([p.auxiliary_power_w for p in vp.values()])) if vp else 0.0,
+        "cr": float(np.mean([p.rolling_coefficient for p in vp.values()])) if vp else 0.0,
+        "altitude_m": float(np.median(z)) if z.size else 0.0,
+    }
+
+
 def _scheme(groups) -> str:
     """Held-out scheme for a model: folds by trip, or alternating halves of every trip when the
     model has per-trip unknowns (payload, wind), which no fit can know for an unseen trip."""
     return "halves" if any(g.per_trip for g in groups) else "folds"
 
 
-FEW_TRIPS = 10  # below this many trips a near miss is reported whatever its p
 
 
-def _near_misses(results, current, rows, blocks, vp, n_active: dict, top: int = 3) -> list[dict]:
+def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, top: int = 3) -> list[dict]:
     """The last round's candidates that beat their null but failed the acceptance rule, best first.
 
     Small data sets (a handful of trips) cannot reach the trip-level
@@ -541,7 +592,6 @@ def _near_misses(results, current, rows, blocks, vp, n_active: dict, top: int = 
         params_ = {}
         if not term.per_trip and rows.size:
             coef = sel.fit_groups([*current, grp], rows, blocks)[-grp.X.shape[1] :]
-            ctx = {"aux_w": float(np.mean([p.auxiliary_power_w for p in vp.values()])), "cr": float(np.mean([p.rolling_coefficient for p in vp.values()]))}
             params_ = _round(term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx))
         out.append({"effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"), "why_not": "; ".join(reasons) or "not accepted", "parameters_if_accepted": params_})
         if len(out) >= top:

@@ -159,3 +159,48 @@ def p_value(before: Score, after: Score, trips: np.ndarray | None = None) -> flo
         return float(wilcoxon(d, alternative="less").pvalue)
     except ValueError:
         return 1.0
+
+
+def _ols(groups: list[Group], rows: np.ndarray, b: Blocks):
+    """Duration-weighted OLS of the block residual on the groups' live columns (statsmodels)."""
+    from statsmodels.regression.linear_model import OLS  # not statsmodels.api: 1 s of imports
+
+    X = np.hstack([g.X for g in groups])[rows]
+    w = np.sqrt(b.dur[rows])
+    live = np.sqrt(np.mean((X * w[:, None]) ** 2, axis=0)) > 0
+    return OLS(b.y[rows] * w, X[:, live] * w[:, None]).fit(), live
+
+
+def clustered_se(groups: list[Group], rows: np.ndarray, b: Blocks) -> np.ndarray | None:
+    """Standard errors of every coefficient, clustered by trip (NaN for a column with no data).
+
+    None when the design is too ill-conditioned for an inverse: the finding then
+    goes without intervals rather than with wrong ones.
+    """
+    try:
+        ols, live = _ols(groups, rows, b)
+        robust = ols.get_robustcov_results(cov_type="cluster", groups=b.trip[rows])
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        import logging
+
+        logging.getLogger(__name__).warning("no coefficient intervals: %s", exc)
+        return None
+    se = np.full(live.size, np.nan)
+    se[live] = robust.bse
+    return se
+
+
+def design_effect(groups: list[Group], rows: np.ndarray, b: Blocks) -> float:
+    """Trip-clustered over naive variance of the last group's coefficients (mean, at least 1)."""
+    k = groups[-1].X.shape[1]
+    try:
+        ols, live = _ols(groups, rows, b)
+        robust = ols.get_robustcov_results(cov_type="cluster", groups=b.trip[rows])
+    except (np.linalg.LinAlgError, ValueError):
+        return 1.0
+    mine = live[-k:].sum()
+    if mine == 0:
+        return 1.0
+    naive, clustered = np.asarray(ols.bse)[-mine:], np.asarray(robust.bse)[-mine:]
+    ok = naive > 0
+    return float(max(1.0, np.mean((clustered[ok] / naive[ok]) ** 2))) if ok.any() else 1.0

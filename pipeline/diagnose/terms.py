@@ -71,6 +71,7 @@ class State:
     eta_regen: np.ndarray
     wheel_w: np.ndarray  # baseline wheel power
     trip: np.ndarray  # trip code per sample, samples in trip order
+    altitude_m: np.ndarray | None = None  # smoothed altitude above sea level, NaN where unknown
 
     @property
     def traction(self) -> np.ndarray:
@@ -89,6 +90,11 @@ class State:
     def rolling_w(self) -> np.ndarray:
         alpha = np.arctan(self.grade_pct / 100.0)
         return self.mass_kg * GRAVITY_MPS2 * self.cr * np.cos(alpha) * self.v
+
+    @property
+    def grade_w(self) -> np.ndarray:
+        alpha = np.arctan(self.grade_pct / 100.0)
+        return self.mass_kg * GRAVITY_MPS2 * np.sin(alpha) * self.v
 
     @property
     def aero_w(self) -> np.ndarray:
@@ -118,9 +124,30 @@ def _col(x):
     return np.asarray(x, float)[:, None]
 
 
+def air_density_kg_m3(temp_c, altitude_m):
+    """Dry-air density [kg/m^3] at ambient temperature [degC] and altitude [m], seed 001 sec. 2.1.1.
+
+    rho = p / (R_dry T) with the isothermal barometric pressure
+    p = p0 exp(-g z / (R_dry T)) at standard sea-level pressure p0. Unknown
+    temperature counts as the baseline's reference temperature, unknown
+    altitude as sea level.
+
+    >>> round(float(air_density_kg_m3(0.0, 0.0)), 3), round(float(air_density_kg_m3(20.0, 500.0)), 3)
+    (1.292, 1.135)
+    """
+    t = np.asarray(temp_c, float)
+    t_k = np.where(np.isfinite(t), t + KELVIN_OFFSET, T_REF_K)
+    z = np.nan_to_num(np.asarray(altitude_m, float))
+    p = STANDARD_PRESSURE_PA * np.exp(-GRAVITY_MPS2 * z / (GAS_CONSTANT_DRY_AIR_J_KGK * t_k))
+    return p / (GAS_CONSTANT_DRY_AIR_J_KGK * t_k)
+
+
 def _air_density(st: State, _):
-    t_k = np.where(np.isfinite(st.temp_c), st.temp_c, T_REF_K - KELVIN_OFFSET) + KELVIN_OFFSET
-    return _col(st.drivetrain(st.aero_w * (T_REF_K / t_k - 1.0)))
+    # the whole departure from rho0, pressure at the road's altitude included: at 500 m the
+    # air is 6 % thinner at any temperature, which a temperature-only term would miss
+    # (and, with its coefficient bounded at >= 0, could not follow)
+    z = st.altitude_m if st.altitude_m is not None else np.zeros(st.v.size)
+    return _col(st.drivetrain(st.aero_w * (air_density_kg_m3(st.temp_c, z) / AIR_DENSITY_BASELINE_KG_M3 - 1.0)))
 
 
 def _rolling_temperature(st: State, _):
@@ -234,8 +261,11 @@ TERMS: tuple[Term, ...] = (
     Term(
         "air_density", _air_density, ("scale",), ((0.0, 3.0),), "trip", "temp_c",
         active=lambda st, _: st.v > 15.0,
-        parameters=lambda c, th, ctx: {"density_scale": c["scale"], "rho_kg_m3_at_0c": AIR_DENSITY_BASELINE_KG_M3 * (1 + c["scale"] * (T_REF_K / KELVIN_OFFSET - 1)), "rho_kg_m3_at_20c": AIR_DENSITY_BASELINE_KG_M3 * (1 + c["scale"] * (T_REF_K / (KELVIN_OFFSET + 20) - 1))},
-        explanation=lambda p: f"air density follows temperature (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC); the baseline used 1.20 kg/m3 at every temperature",
+        parameters=lambda c, th, ctx: {
+            "density_scale": c["scale"], "at_altitude_m": ctx["altitude_m"],
+            **{f"rho_kg_m3_at_{t}c": AIR_DENSITY_BASELINE_KG_M3 + c["scale"] * (float(air_density_kg_m3(t, ctx["altitude_m"])) - AIR_DENSITY_BASELINE_KG_M3) for t in (0, 20)},
+        },
+        explanation=lambda p: f"air density follows temperature and altitude (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC, at the fleet's median altitude {p['at_altitude_m']:.0f} m); the baseline used 1.20 kg/m3 everywhere",
     ),
     Term(
         "rolling_temperature", _rolling_temperature, ("scale",), ((0.0, 4.0),), "trip", "temp_c",

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 from sklearn.ensemble import HistGradientBoostingRegressor
+from threadpoolctl import threadpool_limits
 
 from pipeline.diagnose import select as sel
 
@@ -26,11 +27,14 @@ def _learner(seed: int) -> HistGradientBoostingRegressor:
 
 def _heldout(X, r, fold, seed):
     pred = np.full(r.size, np.nan)
-    for f in np.unique(fold[fold >= 0]):
-        train, test = (fold >= 0) & (fold != f), fold == f
-        if train.sum() < 100 or not test.any():
-            continue
-        pred[test] = _learner(seed).fit(X[train], r[train]).predict(X[test])
+    # One OpenMP thread: on a few thousand blocks the threads gain little, and on a busy
+    # machine their spin-waits made each fit 20-50x slower (60 s instead of 2 s per diagnosis).
+    with threadpool_limits(limits=1, user_api="openmp"):
+        for f in np.unique(fold[fold >= 0]):
+            train, test = (fold >= 0) & (fold != f), fold == f
+            if train.sum() < 100 or not test.any():
+                continue
+            pred[test] = _learner(seed).fit(X[train], r[train]).predict(X[test])
     return pred
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 from sklearn.ensemble import HistGradientBoostingRegressor
+from threadpoolctl import threadpool_limits
 
 from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
 
@@ -156,6 +157,13 @@ predictions worse."""
 
 
 def fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGradientBoostingRegressor | None:
+    """:func:`_fit_correction` on one OpenMP thread: on a few thousand blocks more threads gain
+    little, and on a busy machine their spin-waits made the boosting 20-50x slower."""
+    with threadpool_limits(limits=1, user_api="openmp"):
+        return _fit_correction(table, rows, seed)
+
+
+def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGradientBoostingRegressor | None:
     """Fit the learner on the given block rows; None when too few or when it does not generalise.
 
     Whether it generalises is checked on trips held out of ``rows`` (a third

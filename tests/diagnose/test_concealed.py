@@ -33,15 +33,18 @@ def test_null_fleet_yields_no_findings(concealed, seed):
 
 
 @pytest.mark.parametrize(
-    "effect, key, tolerance",
+    "effect, seed, key, tolerance",
     [
-        ("regen_low_speed_cutoff", "cutoff_speed_kmh", 1.5),  # km/h: the profile grid is 0.5 km/h, filtered speed blurs the edge
-        ("regen_soc_limit", "soc_threshold_pct", 1.5),  # % SOC: logged SOC is quantised to 0.5 %
-        ("auxiliary_load", "aux_power_w_at_0c", 0.15),  # relative: per-trip heater spread of 15 % sd
+        ("regen_low_speed_cutoff", 1, "cutoff_speed_kmh", 1.5),  # km/h: the profile grid is 0.5 km/h, filtered speed blurs the edge
+        ("regen_soc_limit", 1, "soc_threshold_pct", 1.5),  # % SOC: logged SOC is quantised to 0.5 %
+        # seed 2: the limit (93.7 %) acts on 3 battery trips only, where the signed-rank test
+        # cannot decide and the gain must beat 49 fresh nulls instead
+        ("regen_soc_limit", 2, "soc_threshold_pct", 1.5),
+        ("auxiliary_load", 1, "aux_power_w_at_0c", 0.15),  # relative: per-trip heater spread of 15 % sd
     ],
 )
-def test_effect_named_first_and_parameter_recovered(concealed, effect, key, tolerance):
-    case = concealed((effect,))
+def test_effect_named_first_and_parameter_recovered(concealed, effect, seed, key, tolerance):
+    case = concealed((effect,), seed)
     assert case.names and case.names[0] == effect, case.names
     got = case.finding(effect)["parameters"][key]
     want = case.truth(effect)[key]
@@ -54,12 +57,42 @@ def test_effect_named_first_and_parameter_recovered(concealed, effect, key, tole
     assert f["evidence"]["improvement_pct"] > f["evidence"]["null_improvement_pct"]
 
 
-def test_auxiliary_load_cuts_error_on_trips_never_fitted(concealed):
-    """Issue target: MAPE on trips logged without battery data cut by >= 60 % (to <= 2.5 %)."""
-    case = concealed(("auxiliary_load",))
+def _heater_floor_mape(case) -> float:
+    """MAPE on trips without battery data of the *true* heating curve at the median per-trip scale.
+
+    The simulated heater draws the curve times a per-trip lognormal factor
+    (sd 15 %, like real cabins: diagnosis_notes.md), which nothing logged
+    reveals for a trip never fitted. Knowing the true curve exactly still
+    leaves this error: the floor any diagnosis can reach.
+    """
+    truth = pl.read_parquet(case.sim.truth_dir / "truth_samples.parquet").select("vehicle_id", "trip_id", "timestamp", "true_battery_power_w", "effect_power_auxiliary_load_w")
+    logged = run_query(case.db, "select s.vehicle_id, s.trip_id, s.timestamp, s.dt_s from samples s join trips t using (vehicle_id, trip_id) where not t.has_battery_data", max_rows=10**8)
+    scale = case.truth("auxiliary_load")["trip_scale_by_trip"]
+    per_trip = logged.join(truth, on=["vehicle_id", "trip_id", "timestamp"]).group_by("vehicle_id", "trip_id").agg(
+        (pl.col("true_battery_power_w") * pl.col("dt_s")).sum().alias("e"), (pl.col("effect_power_auxiliary_load_w") * pl.col("dt_s")).sum().alias("hvac")
+    )
+    s = np.array([scale[f"{v}/{t}"] for v, t in per_trip.select("vehicle_id", "trip_id").rows()])
+    e, hvac = per_trip["e"].to_numpy(), per_trip["hvac"].to_numpy()
+    oracle = e - hvac + hvac / s  # the same trip with its heater at scale 1
+    return float(np.mean(np.abs(oracle / e - 1)) * 100)
+
+
+@pytest.mark.parametrize(
+    "seed",
+    [
+        1,
+        pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="known shortfall: 11.6 % -> 5.0 %, a 57 % cut, 2.8 points above the true curve's 2.2 % floor")),
+    ],
+)
+def test_auxiliary_load_cuts_error_on_trips_never_fitted(concealed, seed):
+    """Issue target: MAPE on trips logged without battery data cut by >= 60 %, and as low as
+    the true heating curve itself gets (the per-trip heater spread is a per-trip unknown)."""
+    case = concealed(("auxiliary_load",), seed)
     before, after = _mape_no_battery(case, "baseline"), _mape_no_battery(case, "diagnosed")
-    print(f"auxiliary_load, trips without battery data: MAPE {before:.2f} % -> {after:.2f} %")
-    assert after <= 0.4 * before or after <= 2.5
+    floor = _heater_floor_mape(case)
+    print(f"auxiliary_load seed {seed}, trips without battery data: MAPE {before:.2f} % -> {after:.2f} % (true curve: {floor:.2f} %)")
+    assert after <= 0.4 * before
+    assert after <= max(2.5, floor + 1.0)
 
 
 def test_payload_per_trip_estimates_follow_truth(concealed):
@@ -108,3 +141,36 @@ def test_wind_per_trip_headwind_follows_truth(concealed):
     assert len(common) >= 20
     assert np.corrcoef(g, w)[0, 1] > 0.8
     assert np.median(np.abs(g - w)) < 0.5  # m/s; true headwinds spread about 1.4 m/s (sd) on this fleet
+
+
+def test_air_density_named_with_its_altitude(concealed):
+    """rho = p / (R T) at the road's altitude: the fleet drives at about 500 m, where the air is
+    6 % thinner than the baseline's 1.20 kg/m3 even at 20 degC; the key states rho at 500 m."""
+    case = concealed(("air_density",))
+    assert case.names and case.names[0] == "air_density", case.names
+    p = case.finding("air_density")["parameters"]
+    assert p["density_scale"] == pytest.approx(1.0, abs=0.15)
+    assert p["at_altitude_m"] == pytest.approx(500.0, abs=100.0)
+    assert p["rho_kg_m3_at_0c"] == pytest.approx(case.truth("air_density")["air_density_kg_m3_at_0c_500m"], rel=0.015)
+    assert case.report["findings"][0]["heldout_after"]["power_rmse_w"] < case.report["findings"][0]["heldout_before"]["power_rmse_w"]
+
+
+@pytest.mark.parametrize(
+    "effect, seed, key",
+    [
+        ("regen_low_speed_cutoff", 1, "cutoff_speed_kmh"),
+        ("regen_soc_limit", 1, "soc_threshold_pct"),
+        ("regen_soc_limit", 2, "soc_threshold_pct"),
+        ("auxiliary_load", 1, "aux_power_w_at_0c"),
+        ("auxiliary_load", 2, "aux_power_w_at_0c"),
+    ],
+)
+def test_true_parameter_inside_the_reported_95pct_interval(concealed, effect, seed, key):
+    """Intervals are trip-clustered (coefficients) or design-effect-inflated profiles widened by
+    the grid's resolution (thresholds); each must hold the answer key's value."""
+    case = concealed((effect,), seed)
+    f = case.finding(effect)
+    lo, hi = f["evidence"]["intervals_95pct"][key]
+    want = case.truth(effect)[key]
+    assert lo <= f["parameters"][key] <= hi
+    assert lo <= want <= hi, (lo, want, hi)
