@@ -4,9 +4,9 @@ Run: ``make bench-real-aux`` or ``python -m benchmarks.bench_real_hidden_aux``.
 Reads the BMW i3 set (``../shared/real_data/bmw_i3_tum``, measured heating +
 air-conditioning power), writes it in the native format with ``aux_power_w``
 emptied, ingests, fits and diagnoses, and compares the auxiliary power the
-diagnosis recovers (the identified constant load plus the ``auxiliary_load``
-term, from a finding or, when the evidence does not reach acceptance, from
-the closest not-accepted candidate) with the hidden measurement, trip by
+diagnosis recovers (the climate term of ``auxiliary_load`` above the
+constant load, from a finding or, when the evidence does not reach
+acceptance, from the closest not-accepted candidate) with the hidden measurement, trip by
 trip. Prints a table; not part of the suite.
 """
 
@@ -59,11 +59,16 @@ def main() -> None:
     source = "finding" if finding else ("closest candidate, not accepted" if near else "not found")
     per = pl.concat(truth).group_by("trip_id").agg(pl.col("aux_power_w").mean().alias("measured_w"), pl.col("ambient_temp_c").mean().alias("temp_c")).sort("trip_id")
     print(markdown_summary(d))
-    print(f"\nauxiliary_load: {source}; identified constant auxiliary load {const_w:.0f} W")
+    refit = params.get("constant_aux_power_w_refit") if params else None
+    print(f"\nauxiliary_load: {source}; constant auxiliary load identified by `fit` {const_w:.0f} W (it holds the mean heater power),"
+          f" re-fitted jointly with the climate term {refit if refit is not None else float('nan'):.0f} W")
+    # The hidden channel is heating + air conditioning only; the car's other loads (electronics,
+    # pumps: 440-760 W at standstill on this car) stay in the constant. The climate load the
+    # diagnosis recovers is its term above the re-fitted constant, zero in its dead band.
     print(f"{'trip':10} {'temp C':>7} {'measured W':>11} {'recovered W':>12} {'error W':>8}")
     errs = []
     for trip, measured, temp in per.iter_rows():
-        rec = const_w + (aux_extra_w(temp, params) if params else 0.0)
+        rec = aux_extra_w(temp, params) if params else 0.0
         errs.append(rec - measured)
         print(f"{trip:10} {temp:>7.1f} {measured:>11.0f} {rec:>12.0f} {rec - measured:>+8.0f}")
     mae = sum(abs(e) for e in errs) / len(errs)

@@ -199,6 +199,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # from data (they may have absorbed the missing physics); vehicle-table values stand.
     identified = {(r["vehicle_id"], r["parameter"]) for r in params.filter(pl.col("source") != "vehicle_table").to_dicts()}
     base_groups = []
+    aux_col: dict[str, tuple[int, float]] = {}  # base group -> (column of its constant aux, identified W)
     for vid in sorted(vp):
         m = (veh == vid).astype(float)
         cols, lo, hi = [], [], []
@@ -208,6 +209,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             ("drag_area_m2", st.drivetrain(st.aero_w) * m, (-0.5, 1.0)),
         ):
             if (vid, pname) in identified:
+                if pname == "auxiliary_power_w":
+                    aux_col[f"base:{vid}"] = (len(cols), vp[vid].auxiliary_power_w)
                 cols.append(col)
                 lo.append(bounds[0])
                 hi.append(bounds[1])
@@ -421,7 +424,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             for i, gg in enumerate(current):
                 coef_ci[id(gg)] = ci[offsets[i] : offsets[i + 1]]
 
-    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips)
+    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col)
 
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
@@ -433,6 +436,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
+            if term.effect == "auxiliary_load":
+                params_ |= _constant_aux(current, [coef_of[id(gg)] for gg in current], aux_col)
             intervals = {}
             ci = coef_ci.get(id(grp))
             if ci is not None and np.isfinite(ci).all():
@@ -571,7 +576,7 @@ def _scheme(groups) -> str:
 
 
 
-def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, top: int = 3) -> list[dict]:
+def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_col: dict, top: int = 3) -> list[dict]:
     """The last round's candidates that beat their null but failed the acceptance rule, best first.
 
     Small data sets (a handful of trips) cannot reach the trip-level
@@ -591,12 +596,29 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, top:
             reasons.append(f"p = {pval:.2g} over the {n_trips_acting} battery trips where it acts (needs < {sel.MAX_P:g})")
         params_ = {}
         if not term.per_trip and rows.size:
-            coef = sel.fit_groups([*current, grp], rows, blocks)[-grp.X.shape[1] :]
-            params_ = _round(term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx))
+            coef_all = sel.fit_groups([*current, grp], rows, blocks)
+            coef = coef_all[-grp.X.shape[1] :]
+            params_ = term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx)
+            if term.effect == "auxiliary_load":
+                offsets = np.cumsum([0] + [gg.X.shape[1] for gg in current])
+                params_ |= _constant_aux(current, [coef_all[offsets[i] : offsets[i + 1]] for i in range(len(current))], aux_col)
+            params_ = _round(params_)
         out.append({"effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"), "why_not": "; ".join(reasons) or "not accepted", "parameters_if_accepted": params_})
         if len(out) >= top:
             break
     return out
+
+
+def _constant_aux(groups, coefs, aux_col: dict) -> dict:
+    """The constant auxiliary load as re-fitted jointly with the climate term [W], fleet mean.
+
+    Where the constant was identified from data it absorbed the mean heater
+    power before the diagnosis (diagnosis_notes.md, traps); the climate load
+    of a trip is the term *plus* the change of that constant, so both are
+    reported. Empty when every vehicle's constant came from its table.
+    """
+    refit = [aux_col[g.name][1] + float(c[aux_col[g.name][0]]) for g, c in zip(groups, coefs, strict=True) if g.name in aux_col]
+    return {"constant_aux_power_w_refit": float(np.mean(refit))} if refit else {}
 
 
 def _round(d: dict) -> dict:
