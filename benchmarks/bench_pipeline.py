@@ -34,21 +34,47 @@ from pipeline.simulate import SimulationConfig, simulate_fleet
 SAMPLES_PER_TRIP = 1350  # about the simulator's mean trip at 1 Hz
 
 
+SIM_CHUNK_SAMPLES = 10_000_000
+"""Most samples simulated in one ``simulate_fleet`` call. The simulator holds every trip of a call in
+memory (about 0.65 GB per million samples, 6.5 GB peak at 10 M), so 50 M in one call needs over
+30 GB; larger fleets are simulated in chunks of at most this size (see ``make_fleet``)."""
+
+
 def make_fleet(root: Path, n_samples: int, fmt: str, seed: int = 3) -> tuple[Path, int]:
-    """A synthetic fleet of about ``n_samples`` samples, every file in ``fmt`` (parquet | csv)."""
+    """A synthetic fleet of about ``n_samples`` samples, every file in ``fmt`` (parquet | csv).
+
+    Up to ``SIM_CHUNK_SAMPLES`` one simulated fleet. Beyond, the same number of trips in
+    several simulated fleets (seeds ``seed``, ``seed + 1``, ...), each fleet's vehicle ids
+    prefixed ``C<k>-`` so that the vehicles (and their trips) stay distinct, one merged
+    ``vehicles.csv``.
+    """
     n_vehicles = max(2, min(100, round(math.sqrt(n_samples / SAMPLES_PER_TRIP))))
     trips = max(1, round(n_samples / (n_vehicles * SAMPLES_PER_TRIP)))
-    sim = simulate_fleet(root / "sim", SimulationConfig(seed=seed, n_vehicles=n_vehicles, trips_per_vehicle=trips), overwrite=True)
+    n_chunks = max(1, math.ceil(n_vehicles * trips * SAMPLES_PER_TRIP / SIM_CHUNK_SAMPLES))
+    chunk_trips = [trips // n_chunks + (1 if k < trips % n_chunks else 0) for k in range(n_chunks)]
     out = root / fmt
     out.mkdir(parents=True, exist_ok=True)
-    for f in sim.files:
-        frame = pl.read_parquet(f) if f.suffix == ".parquet" else pl.read_csv(f, infer_schema_length=0)
-        target = out / f.relative_to(sim.out_dir)
-        target = target.with_name(target.name.split(".")[0] + (".parquet" if fmt == "parquet" else ".csv"))
-        target.parent.mkdir(parents=True, exist_ok=True)
-        frame.write_parquet(target) if fmt == "parquet" else frame.write_csv(target)
-    (out / "vehicles.csv").write_bytes((sim.out_dir / "vehicles.csv").read_bytes())
-    return out, sim.n_samples
+    total, vehicle_tables = 0, []
+    for k, trips_k in enumerate(chunk_trips):
+        sim = simulate_fleet(root / "sim", SimulationConfig(seed=seed + k, n_vehicles=n_vehicles, trips_per_vehicle=trips_k), overwrite=True)
+        prefix = f"C{k}-" if n_chunks > 1 else ""
+        for f in sim.files:
+            frame = pl.read_parquet(f) if f.suffix == ".parquet" else pl.read_csv(f, infer_schema_length=0)
+            if prefix:
+                frame = frame.with_columns(pl.concat_str([pl.lit(prefix), pl.col("vehicle_id")]).alias("vehicle_id"))
+            target = out / prefix.rstrip("-") / f.relative_to(sim.out_dir)
+            target = target.with_name(target.name.split(".")[0] + (".parquet" if fmt == "parquet" else ".csv"))
+            target.parent.mkdir(parents=True, exist_ok=True)
+            frame.write_parquet(target) if fmt == "parquet" else frame.write_csv(target)
+        total += sim.n_samples
+        if not prefix:
+            (out / "vehicles.csv").write_bytes((sim.out_dir / "vehicles.csv").read_bytes())
+        else:
+            table = pl.read_csv(sim.out_dir / "vehicles.csv", infer_schema_length=0)
+            vehicle_tables.append(table.with_columns(pl.concat_str([pl.lit(prefix), pl.col("vehicle_id")]).alias("vehicle_id")))
+    if vehicle_tables:
+        pl.concat(vehicle_tables).write_csv(out / "vehicles.csv")
+    return out, total
 
 
 def stage_profile(source: Path, work: Path) -> dict[str, float]:
