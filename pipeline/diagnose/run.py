@@ -317,14 +317,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     accepted: list[tuple] = []  # (term, threshold, group)
     remaining = list(TERMS)
     results, eligible, n_active_trips = [], [], {}
+    def judged_against(term):
+        """The held-out scheme a candidate is judged on, and the current model's score on it."""
+        scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
+        return scheme, sc_halves if scheme == "halves" else sc_folds
+
     for _step in range(MAX_FINDINGS):
         results = []
         sc_halves = sel.score(current, blocks, "halves", n_trips)
         for term in remaining:
             th = best_threshold(term, current)
             grp, _ = candidate_groups(term, st, th)
-            scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
-            before = sc_halves if scheme == "halves" else sc_folds
+            scheme, before = judged_against(term)
             after = sel.score([*current, grp], blocks, scheme, n_trips)
             gain = sel.gain_pct(before, after)
             gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
@@ -350,8 +354,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 break
             if r in eligible or n_active_trips[term.effect] >= FEW_TRIPS or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
                 continue
-            scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
-            before = sc_halves if scheme == "halves" else sc_folds
+            scheme, before = judged_against(term)
             nulls = [gain_null]
             while len(nulls) <= PERMUTATIONS and sel.accepted(gain, max(nulls), 0.0, per_trip=term.per_trip):
                 nulls.append(sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips)))  # stops at the first null it fails to beat
@@ -393,7 +396,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # final coefficients on every battery block
     rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
     coef_all = sel.fit_groups(current, rows, blocks) if (rows.size and current) else np.zeros(0)
-    offsets = np.cumsum([0] + [gg.X.shape[1] for gg in current])
+    offsets = sel.column_offsets(current)
     coef_of = {id(gg): coef_all[offsets[i] : offsets[i + 1]] for i, gg in enumerate(current)}
     # A trip never fitted (no battery data) gets, for a per-trip unknown, the mean of its
     # vehicle's estimated trips: the best guess short of knowing its payload or wind.
@@ -600,7 +603,7 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
             coef = coef_all[-grp.X.shape[1] :]
             params_ = term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx)
             if term.effect == "auxiliary_load":
-                offsets = np.cumsum([0] + [gg.X.shape[1] for gg in current])
+                offsets = sel.column_offsets(current)
                 params_ |= _constant_aux(current, [coef_all[offsets[i] : offsets[i + 1]] for i in range(len(current))], aux_col)
             params_ = _round(params_)
         out.append({"effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"), "why_not": "; ".join(reasons) or "not accepted", "parameters_if_accepted": params_})

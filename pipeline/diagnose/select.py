@@ -77,6 +77,11 @@ def _per_trip_expand(X: np.ndarray, trip: np.ndarray, lo, hi) -> tuple[np.ndarra
     return np.hstack(cols), np.concatenate(los), np.concatenate(his)
 
 
+def column_offsets(groups: list[Group]) -> np.ndarray:
+    """Where each group's coefficients start in the stacked coefficient vector (and the end)."""
+    return np.cumsum([0] + [g.X.shape[1] for g in groups])
+
+
 def fit_groups(groups: list[Group], rows: np.ndarray, b: Blocks) -> np.ndarray:
     """Bounded least squares of the block residual on the groups' columns, weighted by duration."""
     X = np.hstack([g.X for g in groups])
