@@ -172,11 +172,12 @@ def _reference_cmd(source: Path, db: Path) -> list[str]:
     return [sys.executable, "-c", code]
 
 
-def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: bool) -> dict:
+def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: bool, with_stages: bool = True) -> dict:
     source, n = make_fleet(work, n_target, fmt)
     row: dict = {"samples": n, "format": fmt}
-    stages = stage_profile(source, work)
-    for k, v in stages.items():
+    stages = stage_profile(source, work) if with_stages else {}
+    for k in ("parse", "hash", "clean", "derive", "store"):
+        v = stages.get(k)
         row[f"{k}_msps"] = n / v / 1e6 if v else float("nan")
     db = work / "local.duckdb"
     row["ingest_s"], row["ingest_peak_mb"], _ = timed_child(_evpipe("ingest", str(source), "--db", str(db), "--no-progress"))
@@ -205,6 +206,10 @@ def main() -> None:
     ap.add_argument("--formats", nargs="+", choices=["parquet", "csv"], default=["parquet", "csv"])
     ap.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     ap.add_argument("--no-models", action="store_true", help="skip fit and diagnose")
+    ap.add_argument(
+        "--stages-max", type=float, default=1e7,
+        help="profile stages in-process only for fleets up to this many samples (default 1e7; per-stage rates do not depend on fleet size, and the profile costs as long as an ingest)",
+    )
     args = ap.parse_args()
 
     rows = []
@@ -212,7 +217,7 @@ def main() -> None:
         for size in args.sizes:
             with tempfile.TemporaryDirectory(prefix="evpipe-bench-") as tmp:
                 print(f"... {fmt}, {size:,.0f} samples", file=sys.stderr, flush=True)
-                rows.append(bench_size(int(size), fmt, Path(tmp), args.workers, not args.no_models and size <= 2e6))
+                rows.append(bench_size(int(size), fmt, Path(tmp), args.workers, not args.no_models and size <= 2e6, size <= args.stages_max))
 
     print("\nPer stage, in-process (million samples per second):")
     print(f"{'format':8} {'samples':>11} {'parse':>7} {'hash':>7} {'clean':>7} {'derive':>7} {'store':>7}")

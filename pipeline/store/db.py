@@ -147,6 +147,7 @@ def parquet_view_sql(name: str, db_path: Path, view_kind: str = "view") -> str:
         glob = str(folder / pattern).replace("'", "''")
         for placeholder in ("{samples_glob}", "{predictions_glob}", "{diagnosed_glob}"):
             template = template.replace(placeholder, glob)
+        template = template.replace("{sample_columns}", ", ".join(f'"{c}"' for c in _empty_view_columns("samples")))
         return template.replace("create or replace view", create)
     cols = ", ".join(f"cast(null as {duckdb_type(t)}) as {c}" for c, t in _empty_view_columns(name).items())
     return f"{create} {name} as select {cols} where false"
@@ -183,6 +184,7 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
     for stale in (tmp, tmp.with_name(tmp.name + ".wal")):
         with contextlib.suppress(FileNotFoundError):
             stale.unlink()
+    t0 = time.perf_counter()
     if db_path.exists():
         shutil.copyfile(db_path, tmp)
     else:
@@ -192,11 +194,18 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
     try:
         apply_schema(con)
         con.execute("begin transaction")
+        t1 = time.perf_counter()
         yield con
+        t2 = time.perf_counter()
         refresh_views(con, db_path)
+        t3 = time.perf_counter()
         con.execute("commit")
         con.execute("checkpoint")
         ok = True
+        log.debug(
+            "%s: published: copy %.2f s, writes %.2f s, views %.2f s, commit %.2f s, %.1f MB",
+            db_path, t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3, tmp.stat().st_size / 1e6,
+        )
     finally:
         with contextlib.suppress(Exception):
             if not ok:

@@ -65,9 +65,11 @@ def write_samples(folder: Path, frame: pl.DataFrame, vehicle_id: str, trip_id: s
     rel = relative_samples_file(vehicle_id, trip_id, content_hash, trip_month(frame))
     path = Path(folder) / rel
     path.parent.mkdir(parents=True, exist_ok=True)
-    columns = [c for c in SAMPLE_COLUMNS if c in frame.columns]
-    extras = [c for c in frame.columns if c not in SAMPLE_COLUMNS]
-    out = frame.select(columns + extras).with_columns(content_hash=pl.lit(content_hash))
+    # Every file has every sample column, in one order and type, so the samples
+    # view can bind on one file's footer (sql/views/samples.sql).
+    columns = [pl.col(c).cast(t) if c in frame.columns else pl.lit(None, dtype=t).alias(c) for c, t in SAMPLE_COLUMNS.items()]
+    extras = [c for c in frame.columns if c not in SAMPLE_COLUMNS and c != "content_hash"]
+    out = frame.select(*columns, *extras).with_columns(content_hash=pl.lit(content_hash))
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     out.write_parquet(tmp, compression="zstd", statistics=True)
     fd = os.open(tmp, os.O_RDONLY)
