@@ -1,4 +1,4 @@
-"""Figure helpers every page uses: the empty state and the house style."""
+"""Figure helpers the pages share: the empty state, the house style and the bin-means trace."""
 
 from __future__ import annotations
 
@@ -21,3 +21,20 @@ def empty_figure(message: str, height: int = 320) -> go.Figure:
     fig.update_yaxes(visible=False)
     fig.update_layout(template=TEMPLATE, height=height)
     return fig
+
+
+def bin_means_traces(bins: tuple, name: str, bin_label: str, **style) -> list[go.Scatter]:
+    """The mean consumption per bin over every trip, as a list of zero traces (no bins) or one.
+
+    ``bins``: (centres, mean consumption [kWh/100 km], trip counts) from
+    ``dashboards.analysis.binned_means``; ``bin_label`` names a bin in the hover
+    text (a plotly template of ``%{x}``); ``style`` sets the trace's mode, line
+    and markers. The means cover every trip, not only the sample drawn as markers.
+    """
+    centres, means, counts = bins
+    if not len(centres):
+        return []
+    hover = bin_label + ": mean %{y:.1f} kWh/100 km over %{customdata} trips<extra></extra>"
+    return [
+        go.Scatter(x=centres, y=means, name=name, customdata=counts, hovertemplate=hover, **style)
+    ]

@@ -7,7 +7,7 @@ import plotly.graph_objects as go
 import polars as pl
 
 from dashboards.analysis import STYLE_CLASSES
-from dashboards.figures.common import TEMPLATE, empty_figure
+from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure
 from dashboards.figures.temperature import CATEGORY_COLOURS
 
 __all__ = ["METRICS", "class_bars", "empty_figure", "metric_scatter"]
@@ -46,19 +46,13 @@ def metric_scatter(markers: pl.DataFrame, metric: str, n_total: int, bins: tuple
                 + "</extra>",
             )
         )
-    centres, means, counts = bins
-    if len(centres):
-        traces.append(
-            go.Scatter(
-                x=centres,
-                y=means,
-                mode="lines+markers",
-                name="mean per bin (all trips)",
-                line={"color": "black"},
-                customdata=counts,
-                hovertemplate="bin at %{x:.2f}: mean %{y:.1f} kWh/100 km over %{customdata} trips<extra></extra>",
-            )
-        )
+    traces += bin_means_traces(
+        bins,
+        "mean per bin (all trips)",
+        "bin at %{x:.2f}",
+        mode="lines+markers",
+        line={"color": "black"},
+    )
     shown = markers.height
     sub = f"{shown:,} trips drawn" + (
         f" (a random sample of {n_total:,}; bin means use all)" if shown < n_total else ""

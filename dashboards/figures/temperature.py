@@ -7,7 +7,7 @@ import plotly.graph_objects as go
 import polars as pl
 
 from dashboards.analysis import TemperatureCurve
-from dashboards.figures.common import TEMPLATE, empty_figure
+from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure
 
 __all__ = ["CATEGORY_COLOURS", "empty_figure", "temperature_scatter"]
 
@@ -62,19 +62,13 @@ def temperature_scatter(
                 + "</extra>",
             )
         )
-    centres, means, counts = bins
-    if len(centres):
-        traces.append(
-            go.Scatter(
-                x=centres,
-                y=means,
-                mode="markers",
-                name="mean per 2 °C bin (all trips)",
-                marker={"symbol": "diamond", "size": 9, "color": "black"},
-                customdata=counts,
-                hovertemplate="%{x:.0f} °C bin: mean %{y:.1f} kWh/100 km over %{customdata} trips<extra></extra>",
-            )
-        )
+    traces += bin_means_traces(
+        bins,
+        "mean per 2 °C bin (all trips)",
+        "%{x:.0f} °C bin",
+        mode="markers",
+        marker={"symbol": "diamond", "size": 9, "color": "black"},
+    )
     title = "Consumption vs ambient temperature"
     if curve is not None:
         low, high = (

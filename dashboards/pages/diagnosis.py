@@ -18,6 +18,7 @@ from dash import Input, Output, dash_table, dcc, html
 
 from dashboards import ids
 from dashboards.figures import diagnosis as figures
+from dashboards.pages.common import BLANK_FIGURE, empty_outputs
 from dashboards.queries import diagnosis as queries
 from pipeline.store.query import QueryFailed, QueryRefused, scrub_server_paths
 
@@ -322,6 +323,12 @@ def _selected(findings: list[dict], rank) -> tuple[dict | None, frozenset[str]]:
     return selected, frozenset(_json(selected["location_trips_json"], [])) if selected else frozenset()
 
 
+def _status_only(message: str, trips_fig=BLANK_FIGURE, errors_fig=BLANK_FIGURE) -> tuple:
+    """``diagnosis_outputs`` with only a status line: no findings, detail or summary."""
+    status = [html.P(message, className="diagnosis-empty")]
+    return empty_outputs(message, status, [], [], [], trips_fig, errors_fig, "")
+
+
 def diagnosis_outputs(db_path, rank, x_col):
     """The findings, the selected finding, the residual plots and the summary (unit-testable without a browser).
 
@@ -329,20 +336,19 @@ def diagnosis_outputs(db_path, rank, x_col):
     residual figure, error figure, summary Markdown)``.
     """
     if not queries.database_ready(db_path):
-        fig = figures.empty_figure(NO_DATABASE)
-        return [html.P(NO_DATABASE, className="diagnosis-empty")], [], [], [], fig, fig, ""
+        return _status_only(NO_DATABASE)
     try:
         data = queries.load(db_path)
     except (QueryFailed, QueryRefused, OSError) as exc:
-        msg = f"The diagnosis could not be read: {scrub_server_paths(str(exc), db_path)}"
-        fig = figures.empty_figure(msg)
-        return [html.P(msg, className="diagnosis-empty")], [], [], [], fig, fig, ""
+        return _status_only(
+            f"The diagnosis could not be read: {scrub_server_paths(str(exc), db_path)}"
+        )
     findings = data.findings.to_dicts() if data.run is not None else []
     selected, highlight_trips = _selected(findings, rank)
     trips_fig = figures.trip_residuals(data.trips, x_col or "mean_ambient_temp_c", highlight_trips)
     errors_fig = figures.residual_distribution(data.trips)
     if data.run is None:  # the baseline's residuals are still worth seeing
-        return [html.P(NOT_DIAGNOSED, className="diagnosis-empty")], [], [], [], trips_fig, errors_fig, ""
+        return _status_only(NOT_DIAGNOSED, trips_fig, errors_fig)
     report = data.run.get("report") or {}
     styles = [{"if": {"filter_query": f"{{rank}} = {selected['rank']}"}, "backgroundColor": "#fff3e0"}] if selected else []
     return (

@@ -12,6 +12,7 @@ from dash import Input, Output, ctx, dash_table, dcc, html
 
 from dashboards import ids
 from dashboards.figures import explorer as figures
+from dashboards.pages.common import BLANK_FIGURE, empty_outputs
 from dashboards.queries import explorer as queries
 
 PATH = "/trips"
@@ -151,8 +152,9 @@ def model_rows(models) -> list[dict]:
 
 
 def _empty(message: str) -> tuple:
-    fig = figures.empty_figure(message)
-    return message, [{"quantity": "trip", "value": "—"}], [], fig, fig, []
+    return empty_outputs(
+        message, message, [{"quantity": "trip", "value": "—"}], [], BLANK_FIGURE, BLANK_FIGURE, []
+    )
 
 
 def explorer_outputs(db_path, trip_key: str | None, colour_by: str = "grade") -> tuple:

@@ -44,12 +44,19 @@ def filters(vehicle_id: str | None, start: str | None, end: str | None) -> list:
 
 @contextlib.contextmanager
 def session(db_path: Path, timeout_s: float | None = None) -> Iterator[duckdb.DuckDBPyConnection]:
-    """One locked-down read-only connection for all the queries of one request; interrupted after ``timeout_s``."""
+    """One locked-down read-only connection for all the queries of one request; interrupted after ``timeout_s``.
+
+    The connection also has the ``filtered_trips`` table macro (``filtered_trips.sql``)
+    that the analysis queries select from; ``query`` and ``run_queries`` connections do not.
+    """
     con = connect_readonly(Path(db_path), lock_down=True)
     timer = threading.Timer(timeout_s, con.interrupt) if timeout_s else None
     if timer:
         timer.start()
     try:
+        # per connection: a temp macro lives in its connection only, and the
+        # published file is attached READ_ONLY, so it cannot be stored there
+        con.execute(sql("filtered_trips"))
         yield con
     finally:
         if timer:

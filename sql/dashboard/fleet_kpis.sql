@@ -1,16 +1,10 @@
 -- fleet_kpis: one row of headline figures for the trips matching the filters.
 -- Grain: one row. Units: distance [km], energy [kWh], consumption [kWh/100 km]
 -- (distance-weighted over trips with battery data).
--- Parameters: 1 vehicle_id or null (all), 2 start date or null, 3 end date or null (inclusive),
--- 4 lower PKE bound [m/s^2] (exclusive) or null, 5 upper PKE bound [m/s^2] (inclusive) or null:
--- the style class filter, bounds from dashboards.analysis.style_pke_bounds.
+-- Parameters: 1 vehicle_id, 2 start date, 3 end date (inclusive), 4 lower (exclusive) and 5 upper
+-- (inclusive) PKE bound [m/s^2] of the style class, each null for no filter: the arguments of filtered_trips.sql.
 with filtered as (
-    select * from trips
-    where ($1 is null or vehicle_id = $1)
-      and ($2 is null or start_time >= cast($2 as date))
-      and ($3 is null or start_time < cast($3 as date) + interval 1 day)
-      and ($4 is null or pke_mps2 > $4)
-      and ($5 is null or pke_mps2 <= $5)
+    select * from filtered_trips($1, $2, $3, $4, $5)
 ),
 final as (
     select

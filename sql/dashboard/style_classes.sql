@@ -2,14 +2,12 @@
 -- Grain: style_class (calm, normal, aggressive). Units: consumption [kWh/100 km],
 -- distance-weighted over trips with battery data; PKE, RMS acceleration [m/s^2];
 -- hard braking share [% of driving time]; distance [km].
--- Parameters: 1 vehicle_id or null (all), 2 start date or null, 3 end date or null (inclusive),
--- 4 calm_max_pke_mps2, 5 normal_max_pke_mps2 (from style_thresholds.sql).
+-- Parameters: 1 vehicle_id, 2 start date, 3 end date (inclusive), each null for no filter (the
+-- arguments of filtered_trips.sql; every class is shown, so no PKE bounds), 4 calm_max_pke_mps2,
+-- 5 normal_max_pke_mps2 (from style_thresholds.sql).
 with filtered as (
-    select * from trips
-    where ($1 is null or vehicle_id = $1)
-      and ($2 is null or start_time >= cast($2 as date))
-      and ($3 is null or start_time < cast($3 as date) + interval 1 day)
-      and pke_mps2 is not null and isfinite(pke_mps2)
+    select * from filtered_trips($1, $2, $3, null, null)
+    where pke_mps2 is not null and isfinite(pke_mps2)
 ),
 classed as (
     select

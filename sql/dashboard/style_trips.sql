@@ -6,17 +6,12 @@
 -- start_day [days since 1970-01-01, UTC].
 -- Only rows with shown = true (about $6 trips, those with consumption among a deterministic
 -- pseudo-random subsample by hash of the trip) carry trip_key and become markers.
--- Parameters: 1 vehicle_id or null (all), 2 start date or null, 3 end date or null (inclusive),
--- 4 lower PKE bound [m/s^2] (exclusive) or null, 5 upper PKE bound [m/s^2] (inclusive) or null,
+-- Parameters: 1 vehicle_id, 2 start date, 3 end date (inclusive), 4 lower (exclusive) and 5 upper
+-- (inclusive) PKE bound [m/s^2] of the style class, each null for no filter: the arguments of filtered_trips.sql,
 -- 6 maximum number of markers.
 with filtered as (
-    select * from trips
-    where ($1 is null or vehicle_id = $1)
-      and ($2 is null or start_time >= cast($2 as date))
-      and ($3 is null or start_time < cast($3 as date) + interval 1 day)
-      and ($4 is null or pke_mps2 > $4)
-      and ($5 is null or pke_mps2 <= $5)
-      and pke_mps2 is not null and isfinite(pke_mps2) and distance_km > 0
+    select * from filtered_trips($1, $2, $3, $4, $5)
+    where pke_mps2 is not null and isfinite(pke_mps2) and distance_km > 0
 ),
 ranked as (
     select

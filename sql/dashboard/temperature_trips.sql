@@ -4,17 +4,12 @@
 -- Every row feeds the fit; only rows with shown = true (about $6, a deterministic
 -- pseudo-random subsample by hash of the trip) carry trip_key and become markers.
 -- dominant_surface is the surface with the largest distance share ('not logged' when none).
--- Parameters: 1 vehicle_id or null (all), 2 start date or null, 3 end date or null (inclusive),
--- 4 lower PKE bound [m/s^2] (exclusive) or null, 5 upper PKE bound [m/s^2] (inclusive) or null,
+-- Parameters: 1 vehicle_id, 2 start date, 3 end date (inclusive), 4 lower (exclusive) and 5 upper
+-- (inclusive) PKE bound [m/s^2] of the style class, each null for no filter: the arguments of filtered_trips.sql,
 -- 6 maximum number of markers.
 with filtered as (
-    select * from trips
-    where ($1 is null or vehicle_id = $1)
-      and ($2 is null or start_time >= cast($2 as date))
-      and ($3 is null or start_time < cast($3 as date) + interval 1 day)
-      and ($4 is null or pke_mps2 > $4)
-      and ($5 is null or pke_mps2 <= $5)
-      and has_battery_data and kwh_per_100km is not null and isfinite(kwh_per_100km)
+    select * from filtered_trips($1, $2, $3, $4, $5)
+    where has_battery_data and kwh_per_100km is not null and isfinite(kwh_per_100km)
       and mean_ambient_temp_c is not null and isfinite(mean_ambient_temp_c)
 ),
 ranked as (

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import re
+from datetime import date
 from pathlib import Path
 
+import polars as pl
 import pytest
 
+from dashboards.analysis import STYLE_CLASSES, style_pke_bounds
 from dashboards.app import create_app
 from dashboards.pages.overview import overview_outputs
-from pipeline import run
+from dashboards.queries import overview as queries
+from pipeline import run, sql_dir
 from pipeline.store.query import run_query
 from tests.store.test_ingest_e2e import write_fleet
 
@@ -59,6 +64,48 @@ def test_style_filter_uses_fleet_terciles(analysed_db):
         assert kpis[0].children[1].children == str(n) and len(rows) == n
         assert all(cut[0] >= r["pke_mps2"] - 0.005 for r in rows) if cls == "calm" else True
     assert sum(expected.values()) == 24
+
+
+def test_page_filters_select_the_trips_a_plain_filter_selects(analysed_db):
+    """filtered_trips.sql against the same filters re-derived in polars, edges included."""
+    trips = run_query(analysed_db, "select vehicle_id, trip_id, start_time, pke_mps2 from trips", max_rows=1000)
+    days = trips["start_time"].dt.date().sort()
+    first, middle, last = days[0], days[days.len() // 2], days[-1]
+    vehicle = trips["vehicle_id"].min()
+    with queries.session(analysed_db) as con:
+        thresholds = queries.style_thresholds(con)
+
+        def selected(vehicle_id, start, end, style_class):
+            params = queries.page_filters(vehicle_id, start, end, thresholds, style_class)
+            return set(queries.trips(con, params, limit=10_000)["trip_key"].to_list())
+
+        for vehicle_id, start, end, style_class in [
+            ("", None, None, ""),
+            (vehicle, None, None, ""),
+            ("", str(middle), None, ""),
+            ("", None, str(middle), ""),
+            ("", str(last), str(last), ""),  # the end day counts whole
+            *(("", str(first), str(middle), c) for c in STYLE_CLASSES),
+        ]:
+            low, high = style_pke_bounds(thresholds, style_class)
+            day = pl.col("start_time").dt.date()
+            keep = pl.lit(True)
+            keep &= pl.col("vehicle_id") == vehicle_id if vehicle_id else True
+            keep &= day >= date.fromisoformat(start) if start else True
+            keep &= day <= date.fromisoformat(end) if end else True
+            keep &= pl.col("pke_mps2") > low if low is not None else True
+            keep &= pl.col("pke_mps2") <= high if high is not None else True
+            expected = trips.filter(keep).select(pl.concat_str("vehicle_id", pl.lit("/"), "trip_id"))
+            expected = set(expected.to_series().to_list())
+            assert expected and selected(vehicle_id, start, end, style_class) == expected
+
+
+def test_filtered_trips_arguments_do_not_shadow_trip_columns(analysed_db):
+    # a macro argument named like a column replaces it silently: `vehicle_id = vehicle_id` is always true
+    text = (sql_dir() / "dashboard" / "filtered_trips.sql").read_text()
+    arguments = re.search(r"macro filtered_trips\(([^)]*)\)", text).group(1)
+    columns = set(run_query(analysed_db, "select * from trips limit 0").columns)
+    assert not {a.strip() for a in arguments.split(",")} & columns
 
 
 def test_overview_aggregates_a_big_fleet(tmp_path):
