@@ -5,10 +5,12 @@ The flow, in order:
 1. read samples, trips and the fitted baseline parameters (``evpipe fit`` runs
    first if there are none);
 2. residual = measured battery power - baseline power, on 10 s blocks;
-3. base model: per vehicle, a constant, a rolling and an aerodynamic
-   correction (so baseline parameters identified before the diagnosis cannot
-   hide missing physics: they are re-fitted jointly with every candidate,
-   diagnosis_notes.md "traps");
+3. base model: per vehicle, a correction of each baseline parameter that was
+   identified from the data rather than read from the vehicle table
+   (constant auxiliary power, rolling, aerodynamic, drivetrain and regen
+   efficiency), so parameters identified before the diagnosis cannot hide
+   missing physics: they are re-fitted jointly with every candidate
+   (diagnosis_notes.md "traps"); plus a fleet-wide scale of the grade term;
 4. forward selection over the catalogue terms (``terms.py``) against their
    nulls (``select.py``), then a backward pass;
 5. ``unexplained``: what a generic learner still finds in the residual beyond
@@ -197,6 +199,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     # Re-fit, jointly with every candidate, the baseline parameters that were identified
     # from data (they may have absorbed the missing physics); vehicle-table values stand.
+    # Identified efficiencies absorb a missing loss or a missing recovery as readily as the
+    # constant, rolling and drag do: seed 2's EV03, whose table lacks them, got a drivetrain
+    # efficiency of 0.78 from trips with a concealed speed-dependent rolling loss (0.88
+    # without), and the found term added on top counted that loss twice (EV03's trips never
+    # fitted: -2 % -> +10 %). They enter as relative corrections of the traction and the
+    # recovered battery power, and always beside a candidate, never judged alone: absorbed
+    # physics shows only next to the term that models it.
     identified = {(r["vehicle_id"], r["parameter"]) for r in params.filter(pl.col("source") != "vehicle_table").to_dicts()}
     base_groups = []
     aux_col: dict[str, tuple[int, float]] = {}  # base group -> (column of its constant aux, identified W)
@@ -207,6 +216,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             ("auxiliary_power_w", m, (-3000.0, 3000.0)),
             ("rolling_coefficient", st.drivetrain(st.rolling_w) * m, (-0.5, 1.0)),
             ("drag_area_m2", st.drivetrain(st.aero_w) * m, (-0.5, 1.0)),
+            ("drivetrain_efficiency", np.where(st.traction, st.wheel_w / st.eta_drive, 0.0) * m, (-0.3, 0.5)),
+            ("regen_efficiency", st.regen_battery_w * m, (-0.5, 0.5)),
         ):
             if (vid, pname) in identified:
                 if pname == "auxiliary_power_w":
@@ -366,7 +377,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not eligible:
             break
         # Eligible means it beats its own null; among those, the one that explains most goes first.
-        eligible.sort(key=lambda r: r[4] - max(r[5], 0.0), reverse=True)
+        eligible.sort(key=lambda r: (r[6], -(r[4] - max(r[5], 0.0))))
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
         before_m = metrics(sel.score(current, blocks, _scheme(current), n_trips).pred)

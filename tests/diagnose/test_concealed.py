@@ -77,13 +77,7 @@ def _heater_floor_mape(case) -> float:
     return float(np.mean(np.abs(oracle / e - 1)) * 100)
 
 
-@pytest.mark.parametrize(
-    "seed",
-    [
-        1,
-        pytest.param(2, marks=pytest.mark.xfail(strict=True, reason="known shortfall: 11.6 % -> 5.0 %, a 57 % cut, 2.8 points above the true curve's 2.2 % floor")),
-    ],
-)
+@pytest.mark.parametrize("seed", [1, 2])
 def test_auxiliary_load_cuts_error_on_trips_never_fitted(concealed, seed):
     """Issue target: MAPE on trips logged without battery data cut by >= 60 %, and as low as
     the true heating curve itself gets (the per-trip heater spread is a per-trip unknown)."""
@@ -174,3 +168,19 @@ def test_true_parameter_inside_the_reported_95pct_interval(concealed, effect, se
     want = case.truth(effect)[key]
     assert lo <= f["parameters"][key] <= hi
     assert lo <= want <= hi, (lo, want, hi)
+
+
+def test_identified_efficiency_does_not_double_count(concealed):
+    """Seed 2's EV03 has no efficiencies in its vehicle table, so `fit` identifies them from
+    trips that contain the concealed effect, and its drivetrain efficiency absorbs part of the
+    extra rolling loss (0.78 against 0.88 on the null fleet). The diagnosis must re-fit it with
+    the term; added on top, the term counted that loss twice: EV03's trips never fitted went
+    from -2 % to +10 % and the fleet's MAPE only from 9.8 % to 5.0 %."""
+    case = concealed(("rolling_speed",), 2)
+    identified = run_query(case.db, "select vehicle_id, parameter from vehicle_parameters where source = 'identified'")
+    assert "drivetrain_efficiency" in identified["parameter"].to_list()  # the situation under test
+    assert case.names[0] == "rolling_speed"
+    before, after = _mape_no_battery(case, "baseline"), _mape_no_battery(case, "diagnosed")
+    print(f"rolling_speed seed 2, trips without battery data: MAPE {before:.2f} % -> {after:.2f} %")
+    assert after <= 0.4 * before
+    assert after <= 2.5
