@@ -460,7 +460,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 for name_p, val in params_.items():
                     a, b = lo_p.get(name_p), hi_p.get(name_p)
                     if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p != term.threshold_name and a != b:
-                        intervals[name_p] = [float(f"{min(a, b):.4g}"), float(f"{max(a, b):.4g}")]
+                        lo_v, hi_v = min(a, b), max(a, b)
+                        if name_p in term.assumed_rel_95:
+                            extra = abs(val) * term.assumed_rel_95[name_p]
+                            lo_v, hi_v = val - np.hypot(val - lo_v, extra), val + np.hypot(hi_v - val, extra)
+                        intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
             if term.threshold_name and term.effect in profiles:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
         active_s = term.active(st, th) if term.active else np.ones(st.v.size, bool)
@@ -470,6 +474,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         trip_contrib = np.bincount(btrip, weights=np.abs(np.nan_to_num(contrib)) * blocks.dur, minlength=n_trips)
         top = [trip_keys[i] for i in np.argsort(-trip_contrib)[: min(10, int((trip_contrib > 0.05 * trip_contrib.max()).sum()) if trip_contrib.max() > 0 else 0)]]
         explanation = term.explanation(params_) if not term.per_trip else term.explanation({})
+        if not term.per_trip:
+            # A coefficient held at a bound other than "absent" (0) says the term's shape does not
+            # fit this data well: its parameters then describe the bound, not the car.
+            at_bound = [f"{n} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
+            if at_bound:
+                explanation += f"; {', '.join(at_bound)}: read its parameters with care"
         if alternatives:
             explanation += f"; the data cannot tell it apart from {', '.join(alternatives)}, which explains the residual almost as well"
         findings.append(

@@ -118,6 +118,9 @@ class Term:
     where: str = ""
     parameters: Callable[[dict, float | None, dict], dict] = field(default=lambda c, th, ctx: dict(c))
     explanation: Callable[[dict], str] = field(default=lambda p: "")
+    # Relative 95 % uncertainty of a parameter from an input the term must assume because no
+    # log states it, combined in quadrature with the statistical interval.
+    assumed_rel_95: dict[str, float] = field(default_factory=dict)
 
 
 def _col(x):
@@ -265,7 +268,11 @@ TERMS: tuple[Term, ...] = (
             "density_scale": c["scale"], "at_altitude_m": ctx["altitude_m"],
             **{f"rho_kg_m3_at_{t}c": AIR_DENSITY_BASELINE_KG_M3 + c["scale"] * (float(air_density_kg_m3(t, ctx["altitude_m"])) - AIR_DENSITY_BASELINE_KG_M3) for t in (0, 20)},
         },
-        explanation=lambda p: f"air density follows temperature and altitude (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC, at the fleet's median altitude {p['at_altitude_m']:.0f} m); the baseline used 1.20 kg/m3 everywhere",
+        explanation=lambda p: f"air density follows temperature and altitude (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC, at the fleet's median altitude {p['at_altitude_m']:.0f} m, standard sea-level pressure assumed); the baseline used 1.20 kg/m3 everywhere",
+        # Sea-level pressure is not logged: weather moves it by about 1 % (sd), which scales the
+        # density as a whole and so looks exactly like an error in the vehicle table's CdA; the
+        # data cannot fix it, so the density intervals carry it (2 %, 95 %).
+        assumed_rel_95={"rho_kg_m3_at_0c": 0.02, "rho_kg_m3_at_20c": 0.02},
     ),
     Term(
         "rolling_temperature", _rolling_temperature, ("scale",), ((0.0, 4.0),), "trip", "temp_c",
@@ -295,7 +302,7 @@ TERMS: tuple[Term, ...] = (
         "powertrain_loss", _powertrain_loss, ("idle_w", "copper_w_per_kn2", "speed_w_per_mps"), ((0.0, 3000.0), (0.0, 200.0), (0.0, 200.0)), "shift", "columns",
         active=lambda st, _: np.ones(st.v.size, bool),
         parameters=lambda c, th, ctx: dict(c),
-        explanation=lambda p: f"powertrain losses depend on torque and speed, with {p['idle_w']:.0f} W at standstill (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
+        explanation=lambda p: f"powertrain losses depend on torque and speed, with {max(p['idle_w'], 0.0):.0f} W at standstill (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
     ),
     Term(
         "wheel_slip", _slip, ("slip_coefficient",), ((0.0, 0.5),), "trip", "condition",
