@@ -81,12 +81,38 @@ def ordered_map(fn, tasks: Iterable, config: ExecutorConfig, *args) -> Iterator:
             yield result(pending.popleft())
 
 
+def _worker_polars_threads(config: ExecutorConfig) -> str:
+    """Polars threads per worker process: the user's ``POLARS_MAX_THREADS``, else its share of the cores.
+
+    With a full pool per worker, n workers run n^2 threads, whose spin-waits cost more than
+    they give on files of a few thousand rows.
+    """
+    return os.environ.get("POLARS_MAX_THREADS", str(max(1, len(os.sched_getaffinity(0)) // config.n_workers)))
+
+
+@contextmanager
+def _environ(name: str, value: str):
+    """``os.environ[name] = value`` inside the block (inherited by processes started in it)."""
+    old = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = old
+
+
 @contextmanager
 def _pool(config: ExecutorConfig, args: tuple):
     if config.kind == "processes":
         # spawn, not fork: polars and DuckDB thread pools do not survive a fork (the children hang).
-        with ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            yield (lambda fn, task: pool.submit(fn, task, *args)), (lambda fut: fut.result())
+        # Set for the pool's whole life, as workers are spawned on demand; the parent's own
+        # polars pool already exists and does not read it again.
+        with _environ("POLARS_MAX_THREADS", _worker_polars_threads(config)):
+            with ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                yield (lambda fn, task: pool.submit(fn, task, *args)), (lambda fut: fut.result())
         return
     from distributed import Client, LocalCluster
 
@@ -94,7 +120,9 @@ def _pool(config: ExecutorConfig, args: tuple):
     if config.scheduler:
         client = Client(config.scheduler)
     else:
-        cluster = LocalCluster(n_workers=config.n_workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=config.n_workers, threads_per_worker=1, processes=True, dashboard_address=None, env={"POLARS_MAX_THREADS": _worker_polars_threads(config)}
+        )
         client = Client(cluster)
     try:
         # Large shared arguments (the stored trips' hashes) go to the workers once.
