@@ -150,22 +150,25 @@ def test_air_density_named_with_its_altitude(concealed):
 
 
 @pytest.mark.parametrize(
-    "effect, seed, key",
+    "effect, seed, key, truth_key",
     [
-        ("regen_low_speed_cutoff", 1, "cutoff_speed_kmh"),
-        ("regen_soc_limit", 1, "soc_threshold_pct"),
-        ("regen_soc_limit", 2, "soc_threshold_pct"),
-        ("auxiliary_load", 1, "aux_power_w_at_0c"),
-        ("auxiliary_load", 2, "aux_power_w_at_0c"),
+        ("regen_low_speed_cutoff", 1, "cutoff_speed_kmh", None),
+        ("regen_soc_limit", 1, "soc_threshold_pct", None),
+        ("regen_soc_limit", 2, "soc_threshold_pct", None),
+        ("auxiliary_load", 1, "aux_power_w_at_0c", None),
+        ("auxiliary_load", 2, "aux_power_w_at_0c", None),
+        # the interval carries the unlogged sea-level pressure (the key's weather differs from the standard)
+        ("air_density", 1, "rho_kg_m3_at_0c", "air_density_kg_m3_at_0c_500m"),
+        ("rotational_inertia", 2, "mass_factor", None),
     ],
 )
-def test_true_parameter_inside_the_reported_95pct_interval(concealed, effect, seed, key):
+def test_true_parameter_inside_the_reported_95pct_interval(concealed, effect, seed, key, truth_key):
     """Intervals are trip-clustered (coefficients) or design-effect-inflated profiles widened by
     the grid's resolution (thresholds); each must hold the answer key's value."""
     case = concealed((effect,), seed)
     f = case.finding(effect)
     lo, hi = f["evidence"]["intervals_95pct"][key]
-    want = case.truth(effect)[key]
+    want = case.truth(effect)[truth_key or key]
     assert lo <= f["parameters"][key] <= hi
     assert lo <= want <= hi, (lo, want, hi)
 
