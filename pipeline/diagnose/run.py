@@ -410,16 +410,19 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     offsets = sel.column_offsets(current)
     coef_of = {id(gg): coef_all[offsets[i] : offsets[i + 1]] for i, gg in enumerate(current)}
     # A trip never fitted (no battery data) gets, for a per-trip unknown, the mean of its
-    # vehicle's estimated trips: the best guess short of knowing its payload or wind.
+    # vehicle's estimated trips, or the fleet's (Term.unseen_trip_mean): the best guess short
+    # of knowing its payload or wind.
     coef_pred = coef_all.copy()
     fitted_trip = np.bincount(btrip[rows], minlength=n_trips) > 0 if rows.size else np.zeros(n_trips, bool)
+    term_of = {id(item[2]): item[0] for item in accepted}
     for i, gg in enumerate(current):
         if not gg.per_trip:
             continue
         trips_in = np.unique(btrip)
         k = gg.X.shape[1] // trips_in.size
         c = coef_pred[offsets[i] : offsets[i + 1]].reshape(trips_in.size, k)
-        vehicles_of = np.array([trip_keys[t].split("/")[0] for t in trips_in])
+        by_fleet = id(gg) in term_of and term_of[id(gg)].unseen_trip_mean == "fleet"
+        vehicles_of = np.array(["fleet" if by_fleet else trip_keys[t].split("/")[0] for t in trips_in])
         for vid in np.unique(vehicles_of):
             mine = vehicles_of == vid
             known_rows = mine & fitted_trip[trips_in]

@@ -121,6 +121,8 @@ class Term:
     # Relative 95 % uncertainty of a parameter from an input the term must assume because no
     # log states it, combined in quadrature with the statistical interval.
     assumed_rel_95: dict[str, float] = field(default_factory=dict)
+    # A per-trip unknown on a trip never fitted: the mean of the "vehicle"'s fitted trips or of the "fleet"'s.
+    unseen_trip_mean: str = "vehicle"
 
 
 def _col(x):
@@ -318,6 +320,9 @@ TERMS: tuple[Term, ...] = (
     Term(
         "wind", _wind, ("wind_along_north_ms", "wind_along_east_ms"), ((-20.0, 20.0), (-20.0, 20.0)), "trip", "trip", per_trip=True,
         active=lambda st, _: st.v > 8.0,
+        # a prevailing wind belongs to the region and season, not the vehicle, and a vehicle's few
+        # trips give a noisy mean of it
+        unseen_trip_mean="fleet",
         explanation=lambda p: "wind not in the log changes the aerodynamic drag per trip, with a sign that follows the heading against the wind",
     ),
 )
