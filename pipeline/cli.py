@@ -58,11 +58,19 @@ def _cmd_sql(args) -> int:
     query = args.query if args.query != "-" else sys.stdin.read()
     if args.file:
         query = Path(args.file).read_text()
+    if args.max_rows < 0:
+        print("evpipe sql: --max-rows must be 0 (no limit) or more", file=sys.stderr)
+        return 2
+    # one row more than asked, to tell a cut result from one that just fits
+    limit = args.max_rows + 1 if args.max_rows else 2**62
     try:
-        frame = run_query(Path(args.db), query, max_rows=args.max_rows)
+        frame = run_query(Path(args.db), query, max_rows=limit)
     except Exception as exc:
         print(f"evpipe sql: {exc}".splitlines()[0], file=sys.stderr)
         return 1
+    if args.max_rows and frame.height > args.max_rows:
+        frame = frame.head(args.max_rows)
+        print(f"evpipe sql: result cut at {args.max_rows} rows (--max-rows; 0 for no limit)", file=sys.stderr)
     sys.stdout.write(format_result(frame, args.format))
     return 0
 
@@ -83,7 +91,11 @@ def _cmd_simulate(args) -> int:
     except ValueError as exc:
         print(f"evpipe simulate: {exc}", file=sys.stderr)
         return 2
-    s = simulate_fleet(Path(args.out_dir), cfg, truth_dir=Path(args.truth_dir) if args.truth_dir else None)
+    try:
+        s = simulate_fleet(Path(args.out_dir), cfg, truth_dir=Path(args.truth_dir) if args.truth_dir else None, overwrite=args.overwrite)
+    except FileExistsError as exc:
+        print(f"evpipe simulate: {str(exc).replace('pass overwrite=True', 'pass --overwrite')}", file=sys.stderr)
+        return 2
     concealed = ", ".join(cfg.conceal) or "none"
     print(f"wrote {s.n_trips} trips ({s.n_samples} samples) in {s.n_files} files to {s.out_dir}; truth in {s.truth_dir}; concealed: {concealed}")
     return 0
@@ -187,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--file", help="read the query from a .sql file")
     s.add_argument("--db", default=DEFAULT_DB)
     s.add_argument("--format", choices=["table", "csv", "json"], default="table")
-    s.add_argument("--max-rows", type=int, default=10_000, help="stop after this many rows (default 10000)")
+    s.add_argument("--max-rows", type=int, default=10_000, help="stop after this many rows, saying so on stderr (default 10000; 0: no limit)")
     s.set_defaults(func=_cmd_sql)
 
     s = sub.add_parser("simulate", help="write a synthetic fleet in the input format, with a truth file", description="Write a synthetic fleet (several vehicle types, routes, drivers, hills, weather, sensor noise and data defects) in the trip-log format, and its truth in OUT_DIR.truth/.")
@@ -199,6 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--altitude-noise-m", type=float, default=3.0)
     s.add_argument("--no-defects", action="store_true", help="clean logs (no injected defects)")
     s.add_argument("--truth-dir", default=None, help="where the truth goes (default OUT_DIR.truth beside OUT_DIR)")
+    s.add_argument("--overwrite", action="store_true", help="replace OUT_DIR and the truth folder if they are not empty")
     # the ids of pipeline.simulate.effects.EFFECTS, written out so that --help needs no numpy
     # (tests/simulate/test_effects.py checks the two lists agree)
     conceal_ids = "wind, air_density, rolling_temperature, rolling_speed, rolling_surface, rotational_inertia, payload_mass, wheel_slip, powertrain_loss, regen_low_speed_cutoff, regen_soc_limit, regen_power_limit, auxiliary_load"

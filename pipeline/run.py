@@ -53,6 +53,7 @@ class FileResult:
     trips: list[ProcessedTrip] = field(default_factory=list)
     quarantine: list[dict] = field(default_factory=list)
     message: str = ""
+    trips_unread: int = 0  # trips of the file none of whose rows the reader could use (in quarantine, not in trips)
 
     @property
     def rows_stored(self) -> int:
@@ -95,6 +96,7 @@ class RunSummary:
         self.rows_stored += fr.rows_stored
         self.rows_unchanged += fr.rows_unchanged
         self.rows_rejected += fr.rows_rejected
+        self.trips_rejected += fr.trips_unread
         for t in fr.trips:
             setattr(self, f"trips_{t.status}", getattr(self, f"trips_{t.status}") + 1)
             self.samples_repaired += sum(e.n_samples for e in t.events if e.action == "repaired")
@@ -137,6 +139,7 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
     parts = split_trips(frame)
     keys = {(vehicle_id, trip_id) for vehicle_id, trip_id, _ in parts}
     orphans = {k: n for k, n in rejects.dropped.items() if k[:2] not in keys}
+    fr.trips_unread = len({(v, t) for v, t, rule in orphans if rule != "bad_row:missing_key"})
     for (v, t, rule), n in orphans.items():  # the trip kept no row: quarantined under the key it had, with the reader's rule
         known_key = rule != "bad_row:missing_key"
         fr.quarantine.append(

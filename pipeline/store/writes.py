@@ -74,7 +74,7 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
                 "trips_new": sum(t.status == "new" for t in fr.trips),
                 "trips_replaced": sum(t.status == "replaced" for t in fr.trips),
                 "trips_unchanged": sum(t.status == "unchanged" for t in fr.trips),
-                "trips_rejected": sum(t.status == "rejected" for t in fr.trips),
+                "trips_rejected": sum(t.status == "rejected" for t in fr.trips) + fr.trips_unread,
                 "message": fr.message,
             }
         )

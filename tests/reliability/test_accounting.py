@@ -80,3 +80,22 @@ def test_rows_balance_per_file_and_per_run_across_reruns(tmp_path):
     assert s2.rows_unchanged == 200
     _check_every_run(db, expected)
     assert q(db, "select count(*) from ingested_files where run_id = 2") == [(3,)]  # ... so run 2 read three files
+
+
+def test_trip_with_no_readable_row_counts_as_rejected(tmp_path):
+    """A trip whose every row the reader refuses (all speeds text) never reaches the trip stages:
+    it is in quarantine under its key, and counted as a rejected trip, on the file and the run,
+    so the run exits 3 (partial) rather than 0."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    good = to_csv_frame(make_trip(150, vehicle_id="v1", trip_id="ok"))
+    good = good.with_columns(pl.all().cast(pl.String))
+    bad = to_csv_frame(make_trip(120, vehicle_id="v1", trip_id="all_text", seed=5)).with_columns(pl.all().cast(pl.String)).with_columns(speed_kmh=pl.lit("fast"))
+    write_log(src / "mixed.csv", pl.concat([good, bad]).write_csv().encode())
+    db = tmp_path / "fleet.duckdb"
+    s = run.ingest(src, db, progress=False)
+    assert s.trips_new == 1 and s.trips_rejected == 1
+    assert s.exit_code == run.EXIT_PARTIAL
+    assert q(db, "select trips_rejected from ingested_files") == [(1,)]
+    assert q(db, "select trips_rejected from ingestion_runs") == [(1,)]
+    assert q(db, "select vehicle_id, trip_id, rule from quarantine") == [("v1", "all_text", "bad_row")]

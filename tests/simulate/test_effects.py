@@ -136,6 +136,11 @@ def test_cli_help_lists_every_id_and_the_summary_names_them(tmp_path, capsys):
     assert "concealed: regen_low_speed_cutoff, auxiliary_load" in capsys.readouterr().out
     assert main(["simulate", str(tmp_path / "g"), "--conceal", "nope"]) == 2
     assert "valid ids" in capsys.readouterr().err
+    # an existing fleet is kept unless --overwrite: a message, not a traceback
+    assert main(argv) == 2
+    assert "is not empty (pass --overwrite" in capsys.readouterr().err
+    assert main([*argv, "--overwrite"]) == 0
+    assert "concealed: none" in capsys.readouterr().out
 
 
 # --- the null fleet and determinism ---------------------------------------------------------

@@ -164,6 +164,13 @@ def test_cli_sql_formats(tmp_path):
     assert '"n": 600' in out.stdout
     out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "create table x (a int)"], capture_output=True, text=True)
     assert out.returncode == 1 and "read-only" in out.stderr
+    # a cut result says so; one that just fits does not; 0 is no limit
+    out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "--format", "csv", "--max-rows", "100", "select * from samples"], capture_output=True, text=True)
+    assert len(out.stdout.splitlines()) == 101 and "cut at 100 rows" in out.stderr
+    out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "--format", "csv", "--max-rows", "600", "select * from samples"], capture_output=True, text=True)
+    assert len(out.stdout.splitlines()) == 601 and out.stderr == ""
+    out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "--format", "csv", "--max-rows", "0", "select * from range(20000)"], capture_output=True, text=True)
+    assert len(out.stdout.splitlines()) == 20001 and out.stderr == ""
 
 
 def test_moved_database_still_finds_its_samples(tmp_path):
