@@ -134,6 +134,7 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
         fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": fr.rows_in})
         return fr
     fr.rows_in = frame.height + rejects.n_dropped
+    fr.message = "; ".join(rejects.notes)
     # Rows without a trip key cannot belong to any trip: counted on the file.
     # The trips' keys are those of the partition (the reader leaves no null key).
     parts = split_trips(frame)

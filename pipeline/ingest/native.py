@@ -59,6 +59,7 @@ class RowRejects:
     dropped: Counter = field(default_factory=Counter)  # (vehicle_id, trip_id, rule) -> rows
     nulled: Counter = field(default_factory=Counter)  # (vehicle_id, trip_id, rule) -> values
     details: dict = field(default_factory=dict)  # rule -> example detail
+    notes: list = field(default_factory=list)  # about the file as a whole (cut short), for ingested_files.message
 
     @property
     def n_dropped(self) -> int:
@@ -93,7 +94,7 @@ def discover(directory: Path) -> list[Path]:
     return sorted(files)
 
 
-def _gunzip_salvage(path: Path) -> bytes:
+def _gunzip_salvage(path: Path, notes: list | None = None) -> bytes:
     """Decompress a ``.gz`` file; a stream cut short (a logger killed mid-write) gives what it holds.
 
     The lines before the cut are as good as those of a plain CSV cut mid-row,
@@ -109,22 +110,48 @@ def _gunzip_salvage(path: Path) -> bytes:
             if not out:
                 raise
             log.warning("%s: gzip data corrupt after %d bytes; the CSV before it is read", path, len(out))
+            if notes is not None:
+                notes.append(f"file_truncated: gzip data corrupt after {len(out)} bytes; the CSV before it was read, the rest is lost")
             break
         if not d.eof:
             if not out:
                 raise EOFError("gzip stream ends before any data")
             log.warning("%s: gzip stream ends early (file cut short); %d bytes of CSV salvaged", path, len(out))
+            if notes is not None:
+                notes.append(f"file_truncated: gzip stream ends early (file cut short); {len(out)} bytes of CSV salvaged, the rest is lost")
             break
         data = d.unused_data
     return bytes(out)
 
 
-def _read_raw(path: Path) -> pl.DataFrame:
+def _cut_last_line(data: bytes) -> tuple[bytes, bytes | None]:
+    """``data`` without a last line cut mid-row (no final newline, fewer fields than the header), and that line.
+
+    polars pads such a row with nulls (``truncate_ragged_lines``), and the
+    cleaning would then repair the missing values as if they were dropouts.
+    """
+    if not data or data.endswith(b"\n"):
+        return data, None
+    last_nl = data.rfind(b"\n")
+    if last_nl < 0:
+        return data, None
+    header, last = data[: data.find(b"\n")], data[last_nl + 1 :]
+    if last.strip() and last.count(b",") < header.count(b","):
+        return data[: last_nl + 1], last
+    return data, None
+
+
+def _read_raw(path: Path, cut: list | None = None, notes: list | None = None) -> pl.DataFrame:
+    """The file as read; a CSV's last line cut mid-row is left out and, with ``cut``, appended to it as (header, line)."""
     name = path.name.lower()
     try:
         if name.endswith(".parquet"):
             return pl.read_parquet(path)
-        source = io.BytesIO(_gunzip_salvage(path)) if name.endswith(".gz") else path
+        data = _gunzip_salvage(path, notes) if name.endswith(".gz") else path.read_bytes()
+        data, cut_line = _cut_last_line(data)
+        if cut_line is not None and cut is not None:
+            cut.append((data[: data.find(b"\n")], cut_line))
+        source = io.BytesIO(data)
         # Everything as text first: a single "ERR" in a numeric column must cost
         # one value, not the whole file.
         return pl.read_csv(
@@ -456,7 +483,19 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
 def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Read one native log file (CSV, CSV.gz or Parquet) into contract columns."""
     path = Path(path)
-    return to_contract(_read_raw(path), path)
+    cut, notes = [], []
+    frame, rejects = to_contract(_read_raw(path, cut, notes), path)
+    rejects.notes += notes
+    if cut:
+        header, line = cut[0]
+        names = [c.strip().strip('"').lower() for c in header.decode("utf-8", "replace").split(",")]
+        fields = [c.strip().strip('"') for c in line.decode("utf-8", "replace").rstrip("\r").split(",")]
+        v, t = (fields[names.index(k)] if k in names and names.index(k) < len(fields) - 1 else None for k in ("vehicle_id", "trip_id"))
+        rule = "bad_row:truncated_line" if v and t else "bad_row:missing_key"
+        rejects.dropped[(v if v and t else None, t if v and t else None, rule)] += 1
+        rejects.details["bad_row:truncated_line"] = f"the last line is cut short ({len(fields)} of {len(names)} fields, no final newline): the file ends mid-row"
+        rejects.notes.append(f"file_truncated: the last line is cut short ({len(fields)} of {len(names)} fields); that row is dropped")
+    return frame, rejects
 
 
 def read_vehicles(directory: Path) -> tuple[pl.DataFrame, list[str]]:

@@ -108,6 +108,26 @@ def test_truncated_gzip_keeps_the_rows_before_the_cut(tmp_path):
     whole = gzip.compress(csv_bytes(make_trip(600)))
     s, db = _ingest(tmp_path, {"cut.csv.gz": whole[: len(whole) // 2]})
     assert s.files_quarantined == 0 and 0 < s.rows_stored < 600  # was quarantined whole (EOFError)
+    # the cut is on the file's record, and the half row at the cut is dropped by a rule, not padded
+    (message,) = q(db, "select message from ingested_files")[0]
+    assert "file_truncated: gzip stream ends early" in message
+    assert q(db, "select rule, action, n_samples from cleaning_events where detail like '%last line is cut short%'") == [("bad_row", "dropped", 1)]
+
+
+def test_csv_with_its_last_line_cut_drops_that_row(tmp_path):
+    """A logger killed mid-row leaves a last line with fewer fields and no newline; polars would
+    pad it with nulls, which the cleaning then "repaired" as GPS and battery dropouts."""
+    text = csv_bytes(make_trip(60))
+    last = text.rstrip(b"\n").rsplit(b"\n", 1)[1]
+    cut = text.rstrip(b"\n")[: -(len(last) * 2 // 3)]
+    s, db = _ingest(tmp_path, {"cut.csv": cut})
+    assert (s.rows_in, s.rows_stored, s.rows_rejected) == (60, 59, 1)
+    assert q(db, "select rule, action, n_samples from cleaning_events where detail like '%last line is cut short%'") == [("bad_row", "dropped", 1)]
+    assert "file_truncated: the last line is cut short" in q(db, "select message from ingested_files")[0][0]
+    # a whole file without a final newline is not cut
+    (tmp_path / "b").mkdir()
+    s, db = _ingest(tmp_path / "b", {"whole.csv": text.rstrip(b"\n")})
+    assert (s.rows_stored, s.rows_rejected) == (60, 0)
 
 
 def test_a_parquet_file_that_makes_polars_panic_is_quarantined(tmp_path):
