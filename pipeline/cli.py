@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a local cluster); workers must see the database folder at the same path")
     s.set_defaults(func=_cmd_ingest)
 
-    s = sub.add_parser("sql", help="run a read-only SQL query on the results and print a table", description="Run one read-only SQL query against the database (tables: trips, samples, vehicles, ingestion_runs, ingested_files, cleaning_events, quarantine; see sql/examples/).")
+    s = sub.add_parser("sql", help="run a read-only SQL query on the results and print a table", description="Run one read-only SQL query against the database (main tables: trips, samples, vehicles, ingestion_runs, ingested_files, cleaning_events, quarantine, trip_predictions, model_summary, diagnosis_findings; 'show tables' lists them all; see sql/examples/).")
     s.add_argument("query", nargs="?", default=None, help="the query ('-' reads it from standard input)")
     s.add_argument("--file", help="read the query from a .sql file")
     s.add_argument("--db", default=DEFAULT_DB)
