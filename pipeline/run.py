@@ -80,11 +80,14 @@ class RunSummary:
     rows_unchanged: int = 0
     rows_rejected: int = 0
     samples_repaired: int = 0
+    files_still_quarantined: int = 0  # unchanged since an earlier run quarantined them
     messages: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
-        return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected) else EXIT_OK
+        # a broken file left as it is keeps the run partial: a scheduler watching the status
+        # must not see it vanish after the first run
+        return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected or self.files_still_quarantined) else EXIT_OK
 
     def add(self, fr: FileResult) -> None:
         self.rows_in += fr.rows_in
@@ -274,7 +277,7 @@ def ingest(
         summary.messages += warnings
 
         batch: list[FileResult] = []
-        touched: list[tuple[str, int, int, str]] = []  # unchanged files whose mtime moved
+        touched: list[tuple[str, int, int, str, str]] = []  # unchanged files whose mtime moved, with the status they keep
         batch_n = 0
         first = True
         bar = _Progress(len(files), progress)
@@ -305,14 +308,17 @@ def ingest(
         for path in files:
             stat = path.stat()
             prev = state.files.get(str(path))
+            still_quarantined = str(path) in state.quarantined_files
             if prev and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns:
                 summary.files_unchanged += 1
+                summary.files_still_quarantined += still_quarantined
                 bar.step(path.name)
                 continue
             digest = file_digest(path)
             if prev and prev[2] == digest:
                 summary.files_unchanged += 1
-                touched.append((str(path), stat.st_size, stat.st_mtime_ns, digest))
+                summary.files_still_quarantined += still_quarantined
+                touched.append((str(path), stat.st_size, stat.st_mtime_ns, digest, "quarantined" if still_quarantined else "unchanged"))
                 bar.step(path.name)
                 continue
             tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
@@ -370,7 +376,11 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
         f"  trips   {s.trips_new} new, {s.trips_replaced} replaced, {s.trips_unchanged} unchanged, {s.trips_rejected} rejected",
         f"  samples {s.rows_in} rows read: {s.rows_stored} stored, {s.rows_unchanged} already stored, {s.rows_rejected} rejected; {s.samples_repaired} repaired",
     ]
+    if s.files_still_quarantined:
+        lines.append(f"  still   {s.files_still_quarantined} files quarantined by an earlier run and unchanged since (fix or remove them)")
     lines += [f"  note: {m}" for m in s.messages]
+    if s.files_still_quarantined:
+        lines.append(f"  see: evpipe sql --db {db_path} \"select source_file, last_run_id from source_files where status = 'quarantined'\"")
     if s.files_quarantined or s.trips_rejected:
         lines.append(f"  see: evpipe sql --db {db_path} \"select * from quarantine where run_id = {s.run_id}\"")
     return "\n".join(lines)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import duckdb
@@ -20,6 +20,7 @@ class StoreState:
     files: dict[str, tuple[int, int, str]]  # path -> (size, mtime_ns, digest)
     trips: dict[tuple[str, str], str]  # (vehicle_id, trip_id) -> content hash
     samples_files: set[str]
+    quarantined_files: set[str] = field(default_factory=set)  # files whose last ingestion quarantined them
 
 
 def load_state(db_path: Path) -> StoreState:
@@ -28,11 +29,13 @@ def load_state(db_path: Path) -> StoreState:
     con = store.connect_readonly(db_path)
     try:
         run = con.execute("select coalesce(max(run_id), 0) + 1 from ingestion_runs").fetchall()[0][0]
-        files = {p: (s, m, d) for p, s, m, d in con.execute("select source_file, size_bytes, mtime_ns, file_digest from source_files").fetchall()}
+        file_rows = con.execute("select source_file, size_bytes, mtime_ns, file_digest, status from source_files").fetchall()
         rows = con.execute("select vehicle_id, trip_id, content_hash, samples_file from trips").fetchall()
     finally:
         con.close()
-    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows})
+    files = {p: (s, m, d) for p, s, m, d, _ in file_rows}
+    quarantined = {p for p, *_, status in file_rows if status == "quarantined"}
+    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined)
 
 
 def remove_orphan_samples(db_path: Path, state: StoreState) -> int:
@@ -107,7 +110,7 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
         _insert(con, "ingested_files", pl.DataFrame(file_rows, infer_schema_length=None))
 
     state_rows = [(fr.path, fr.size_bytes, fr.mtime_ns, fr.digest, run_id, fr.status) for fr in results]
-    state_rows += [(p, s, m, d, run_id, "unchanged") for p, s, m, d in touched]
+    state_rows += [(p, s, m, d, run_id, status) for p, s, m, d, status in touched]
     if state_rows:
         # one statement over a frame: executemany costs ~3 ms a row, 0.6 s of a 200-file batch
         schema = {"source_file": pl.String, "size_bytes": pl.Int64, "mtime_ns": pl.Int64, "file_digest": pl.String, "last_run_id": pl.Int64, "status": pl.String}

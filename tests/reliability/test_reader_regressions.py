@@ -140,3 +140,24 @@ def test_a_parquet_file_that_makes_polars_panic_is_quarantined(tmp_path):
     s = run.ingest(src, db, progress=False)
     assert (s.files_quarantined, s.trips_new) == (1, 1)
     assert q(db, "select rule from quarantine where source_file like '%broken.parquet'") == [("file_unreadable",)]
+
+
+def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
+    """A scheduler watching the exit status must not see a broken file vanish after the first run:
+    unchanged (or only touched) it keeps every later run partial until it is fixed or removed."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    (src / "good.csv").write_bytes(GOOD_CSV)
+    broken = src / "broken.csv"
+    broken.write_bytes(b"\x00\xff garbage,no,header\n1,2\n")
+    db = tmp_path / "fleet.duckdb"
+    first = run.ingest(src, db, progress=False)
+    assert first.files_quarantined == 1 and first.exit_code == run.EXIT_PARTIAL
+    again = run.ingest(src, db, progress=False)
+    assert (again.files_unchanged, again.files_still_quarantined, again.exit_code) == (2, 1, run.EXIT_PARTIAL)
+    assert "still   1 files quarantined" in run.format_summary(again, db)
+    broken.touch()  # same bytes, new mtime: still the broken file
+    time_moved = run.ingest(src, db, progress=False)
+    assert (time_moved.files_still_quarantined, time_moved.exit_code) == (1, run.EXIT_PARTIAL)
+    broken.unlink()
+    assert run.ingest(src, db, progress=False).exit_code == run.EXIT_OK
