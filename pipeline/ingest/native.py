@@ -476,6 +476,10 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     example = f" (e.g. {bad_speed[0]!r})" if bad_speed else ""
     rejects.details.setdefault("bad_row:speed", f"speed_kmh missing or not a number{example}")
     if any_dropped:
+        # where to look in the file: the first data row (1 = the row after a CSV's header) each rule dropped
+        firsts = pl.DataFrame({"rule": failed}).with_row_index().filter(pl.col("rule").is_not_null()).group_by("rule").agg(pl.col("index").min())
+        for k, i in firsts.iter_rows():
+            rejects.details[ROW_RULES[k]] = f"{rejects.details[ROW_RULES[k]]}; first at data row {i + 1}"
         frame = frame.filter(failed.is_null())
     return frame, rejects
 

@@ -161,3 +161,14 @@ def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
     assert (time_moved.files_still_quarantined, time_moved.exit_code) == (1, run.EXIT_PARTIAL)
     broken.unlink()
     assert run.ingest(src, db, progress=False).exit_code == run.EXIT_OK
+
+
+def test_a_dropped_row_is_located_in_its_file(tmp_path):
+    text = csv_bytes(make_trip(60)).decode().splitlines()
+    fields = text[0].split(",")
+    row = text[5].split(",")  # data row 5
+    row[fields.index("speed_kmh")] = "fast"
+    text[5] = ",".join(row)
+    s, db = _ingest(tmp_path, {"one_bad.csv": ("\n".join(text) + "\n").encode()})
+    assert s.rows_rejected == 1
+    assert q(db, "select detail from cleaning_events where rule = 'bad_row'") == [("speed_kmh missing or not a number (e.g. 'fast'); first at data row 5",)]
