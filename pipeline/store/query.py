@@ -31,6 +31,7 @@ import io
 import json
 import logging
 import re
+import shutil
 import threading
 from pathlib import Path
 
@@ -304,14 +305,38 @@ def _unique(columns: list[str]) -> list[str]:
     return out
 
 
-def format_result(frame: pl.DataFrame, fmt: str) -> str:
+TABLE_MAX_ROWS = 200
+
+
+def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> str:
+    """``csv``, ``json`` or ``table``; a table wider than ``width`` (default: the terminal's) is
+    printed one record per block, column and value per line, as psql's expanded display."""
     if fmt == "csv":
         return frame.write_csv()
     if fmt == "json":
         return json.dumps(frame.to_dicts(), default=str, indent=1) + "\n"
+    table = _markdown_table(frame)
+    width = width or shutil.get_terminal_size((120, 24)).columns
+    if frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
+        return _records(frame)
+    return table
+
+
+def _records(frame: pl.DataFrame) -> str:
+    name_w = max(map(len, frame.columns))
+    out = []
+    for i, row in enumerate(frame.head(TABLE_MAX_ROWS).iter_rows(), start=1):
+        out.append(f"-[ record {i} ]" + "-" * max(0, name_w - 8))
+        out += [f"{c:<{name_w}} | {'null' if v is None else v}" for c, v in zip(frame.columns, row, strict=True)]
+    more = f", first {TABLE_MAX_ROWS} shown" if frame.height > TABLE_MAX_ROWS else ""
+    out.append(f"({frame.height} row{'s' if frame.height != 1 else ''}{more})")
+    return "\n".join(out) + "\n"
+
+
+def _markdown_table(frame: pl.DataFrame) -> str:
     buf = io.StringIO()
     with pl.Config(
-        tbl_rows=200,
+        tbl_rows=TABLE_MAX_ROWS,
         tbl_cols=40,
         fmt_str_lengths=60,
         tbl_width_chars=220,

@@ -204,3 +204,15 @@ def test_duration_parser():
     assert [parse_duration_s(x) for x in ("15m", "90s", "2h", "30")] == [900, 90, 7200, 30]
     with pytest.raises(Exception, match="not a duration"):
         parse_duration_s("soon")
+
+
+def test_table_output_wider_than_the_terminal_is_shown_as_records():
+    from pipeline.store.query import format_result
+
+    narrow = pl.DataFrame({"a": [1, 2], "b": ["x", "y"]})
+    assert format_result(narrow, "table", width=80).splitlines()[0] == "| a | b |"
+    wide = pl.DataFrame({f"column_{i}": [i, None] for i in range(12)})
+    text = format_result(wide, "table", width=80)
+    lines = text.splitlines()
+    assert lines[0].startswith("-[ record 1 ]") and lines[1] == "column_0  | 0" and "column_11 | null" in lines
+    assert lines[-1] == "(2 rows)" and max(map(len, lines)) <= 80
