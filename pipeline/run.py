@@ -129,7 +129,13 @@ def _reader(source: str):
 def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task: FileTask) -> FileResult:
     fr = FileResult(str(path), task.digest, task.size_bytes, task.mtime_ns, "ingested")
     try:
-        frame, rejects = read_file(path)
+        try:
+            frame, rejects = read_file(path)
+        except QuarantineError:
+            raise
+        except Exception as exc:  # a reader bug on one file must not stop the batch: quarantined, named
+            log.exception("%s: the reader failed", path)
+            raise QuarantineError(path, "reader_error", f"{type(exc).__name__}: {exc}".splitlines()[0][:500]) from exc
     except QuarantineError as exc:
         fr.status = "quarantined"
         fr.message = f"{exc.rule}: {exc.reason}"

@@ -198,7 +198,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         return blocks_all.mean(x)
 
     # Re-fit, jointly with every candidate, the baseline parameters that were identified
-    # from data (they may have absorbed the missing physics); vehicle-table values stand.
+    # from data (they may have absorbed the missing physics) or defaulted by `fit` where the
+    # data could not separate them; vehicle-table values stand.
     # Identified efficiencies absorb a missing loss or a missing recovery as readily as the
     # constant, rolling and drag do: seed 2's EV03, whose table lacks them, got a drivetrain
     # efficiency of 0.78 from trips with a concealed speed-dependent rolling loss (0.88
@@ -376,7 +377,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 break
         if not eligible:
             break
-        # Eligible means it beats its own null; among those, the one that explains most goes first.
+        # Eligible means it beats its own null. Among those the strongest evidence goes first (p over
+        # trips), then the larger gain over null: ranked by gain over null alone, a rolling-surface
+        # term took part of a powertrain loss first (matrix, seed 2). The p-value saturates with the
+        # number of trips, so near-equal p's fall back to the gain.
         eligible.sort(key=lambda r: (r[6], -(r[4] - max(r[5], 0.0))))
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
@@ -517,7 +521,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         )
     # predictions: out of fold for battery trips, final coefficients for trips without battery data
     X_all = np.hstack([gg.X for gg in current]) if current else np.zeros((nb, 0))
-    corr_all_no_trip = X_all @ coef_pred if current else np.zeros(nb)  # per-trip unknowns at their vehicle mean
+    corr_all_no_trip = X_all @ coef_pred if current else np.zeros(nb)  # per-trip unknowns at their vehicle's (or the fleet's) mean
     oof = sc_folds.pred
     e_oof = np.bincount(btrip, weights=np.where(np.isfinite(oof), oof, 0.0) * blocks.dur, minlength=n_trips) / 3.6e6
     e_full = np.bincount(btrip, weights=corr_all_no_trip * dur_all, minlength=n_trips) / 3.6e6

@@ -8,6 +8,7 @@ counted; any other unparseable value becomes null and is counted.
 
 from __future__ import annotations
 
+import csv
 import datetime as dt
 import functools
 import io
@@ -135,10 +136,19 @@ def _cut_last_line(data: bytes) -> tuple[bytes, bytes | None]:
     last_nl = data.rfind(b"\n")
     if last_nl < 0:
         return data, None
+    # a newline inside a quoted field is not a record boundary: cut only where the quotes balance
+    if data.count(b'"', 0, last_nl + 1) % 2:
+        return data, None
     header, last = data[: data.find(b"\n")], data[last_nl + 1 :]
-    if last.strip() and last.count(b",") < header.count(b","):
+    if last.strip() and len(_csv_fields(last)) < len(_csv_fields(header)):
         return data[: last_nl + 1], last
     return data, None
+
+
+def _csv_fields(line: bytes) -> list[str]:
+    """The fields of one CSV line (quotes honoured, a byte-order mark and CR removed)."""
+    text = line.decode("utf-8", "replace").lstrip("\ufeff").rstrip("\r")
+    return next(csv.reader([text]), [])
 
 
 def _read_raw(path: Path, cut: list | None = None, notes: list | None = None) -> pl.DataFrame:
@@ -492,8 +502,8 @@ def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
     rejects.notes += notes
     if cut:
         header, line = cut[0]
-        names = [c.strip().strip('"').lower() for c in header.decode("utf-8", "replace").split(",")]
-        fields = [c.strip().strip('"') for c in line.decode("utf-8", "replace").rstrip("\r").split(",")]
+        names = [c.strip().lower() for c in _csv_fields(header)]
+        fields = [c.strip() for c in _csv_fields(line)]
         v, t = (fields[names.index(k)] if k in names and names.index(k) < len(fields) - 1 else None for k in ("vehicle_id", "trip_id"))
         rule = "bad_row:truncated_line" if v and t else "bad_row:missing_key"
         rejects.dropped[(v if v and t else None, t if v and t else None, rule)] += 1

@@ -317,7 +317,7 @@ def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> st
         return json.dumps(frame.to_dicts(), default=str, indent=1) + "\n"
     table = _markdown_table(frame)
     width = width or shutil.get_terminal_size((120, 24)).columns
-    if frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
+    if frame.height and frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
         return _records(frame)
     return table
 

@@ -172,3 +172,21 @@ def test_a_dropped_row_is_located_in_its_file(tmp_path):
     s, db = _ingest(tmp_path, {"one_bad.csv": ("\n".join(text) + "\n").encode()})
     assert s.rows_rejected == 1
     assert q(db, "select detail from cleaning_events where rule = 'bad_row'") == [("speed_kmh missing or not a number (e.g. 'fast'); first at data row 5",)]
+
+
+def test_a_last_record_with_a_quoted_newline_is_not_taken_for_a_cut_line(tmp_path):
+    text = csv_bytes(make_trip(20)).decode().rstrip("\n").splitlines()
+    header = text[0] + ",note"
+    rows = [r + ',"ok"' for r in text[1:-1]] + [text[-1] + ',"line1\nline2"']
+    s, db = _ingest(tmp_path, {"quoted.csv": ("\n".join([header, *rows])).encode()})  # no final newline
+    assert (s.files_quarantined, s.rows_stored, s.rows_rejected) == (0, 20, 0)
+
+
+def test_a_reader_failure_on_one_file_quarantines_it_and_the_batch_goes_on(tmp_path):
+    text = csv_bytes(make_trip(20)).decode().splitlines()
+    odd = "\n".join([text[0] + ","] + text[1:]) + "\n"  # a trailing comma after the header's last name
+    s, db = _ingest(tmp_path, {"good.csv": GOOD_CSV, "odd.csv": odd.encode()})
+    # (the reader does not yet handle this header; until it does, the file is quarantined by name)
+    assert (s.files_ingested, s.files_quarantined, s.rows_stored) == (1, 1, 60)
+    ((rule, reason),) = q(db, "select rule, reason from quarantine")
+    assert rule == "reader_error" and reason.startswith("ColumnNotFoundError")
