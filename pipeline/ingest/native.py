@@ -31,10 +31,12 @@ TIMESTAMP_MAX = dt.datetime(2200, 1, 1, tzinfo=dt.UTC)
 """Plausible sample times. Outside them a clock is broken (year 0, year 99999), and
 such values also overflow Python's datetime in the trip summaries."""
 
-VEHICLE_ID_MAX_CHARS = 200
+VEHICLE_ID_MAX_CHARS = 120
 """Longest vehicle id, percent-quoted as a file name: the samples are partitioned by
-vehicle in folders ``vehicle_id=<id>`` (``pipeline/store/sample_files.py``), and a
-folder name has at most 255 bytes."""
+vehicle in folders ``vehicle_id=<id>`` (``pipeline/store/sample_files.py``), whose names
+are kept whole up to this length; DuckDB reads a Hive folder's ``vehicle_id`` from its
+name, so a longer id (once accepted up to 200) would be shortened and its trips' samples
+would vanish from the ``samples`` view."""
 
 ISO_FORMATS_AWARE = ("%Y-%m-%dT%H:%M:%S%.f%#z", "%Y-%m-%d %H:%M:%S%.f%#z")
 ISO_FORMATS_NAIVE = ("%Y-%m-%dT%H:%M:%S%.f", "%Y-%m-%d %H:%M:%S%.f")

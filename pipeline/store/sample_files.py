@@ -37,6 +37,8 @@ def _safe(name: str) -> str:
     text = quote(name, safe="-_.") or "_"
     if text.startswith("."):
         text = "%2E" + text[1:]
+    # (vehicle ids are at most this long, ingest.native.VEHICLE_ID_MAX_CHARS: DuckDB reads a
+    # Hive folder's vehicle_id from its name, so a shortened name would hide the trip's samples)
     if len(text) > 120:
         text = text[:80] + "~" + hashlib.blake2b(name.encode(), digest_size=8).hexdigest()
     return text

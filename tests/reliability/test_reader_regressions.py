@@ -190,3 +190,16 @@ def test_a_reader_failure_on_one_file_quarantines_it_and_the_batch_goes_on(tmp_p
     assert (s.files_ingested, s.files_quarantined, s.rows_stored) == (1, 1, 60)
     ((rule, reason),) = q(db, "select rule, reason from quarantine")
     assert rule == "reader_error" and reason.startswith("ColumnNotFoundError")
+
+
+def test_a_long_vehicle_id_that_is_kept_keeps_its_samples_in_the_view(tmp_path):
+    """DuckDB takes a Hive folder's vehicle_id from the folder name: an id the folder name had to
+    shorten (121-200 quoted characters were accepted) vanished from `samples`. Now such ids are
+    rejected by rule, and the longest accepted one is found in the view."""
+    longest = "v" * 120
+    s, db = _ingest(tmp_path, {"a.csv": csv_bytes(BASE.with_columns(vehicle_id=pl.lit(longest)))})
+    assert s.rows_stored == 60
+    assert q(db, "select count(*) from samples where vehicle_id = ?", [longest]) == [(60,)]
+    (tmp_path / "b").mkdir()
+    s, db = _ingest(tmp_path / "b", {"a.csv": csv_bytes(BASE.with_columns(vehicle_id=pl.lit("v" * 121)))})
+    assert s.rows_rejected == 60 and q(db, "select rule from quarantine") == [("bad_row",)]
