@@ -127,8 +127,9 @@ def _gunzip_salvage(path: Path, notes: list | None = None) -> bytes:
     return bytes(out)
 
 
-def _cut_last_line(data: bytes) -> tuple[bytes, bytes | None]:
-    """``data`` without a last line cut mid-row (no final newline, fewer fields than the header), and that line.
+def _cut_last_line(data: bytes) -> tuple[bytes, tuple[list[str], list[str]] | None]:
+    """``data`` without a last line cut mid-row (no final newline, fewer fields than the header),
+    and, when there was one, (header fields, that line's fields).
 
     polars pads such a row with nulls (``truncate_ragged_lines``), and the
     cleaning would then repair the missing values as if they were dropouts.
@@ -141,9 +142,9 @@ def _cut_last_line(data: bytes) -> tuple[bytes, bytes | None]:
     # a newline inside a quoted field is not a record boundary: cut only where the quotes balance
     if data.count(b'"', 0, last_nl + 1) % 2:
         return data, None
-    header, last = data[: data.find(b"\n")], data[last_nl + 1 :]
-    if last.strip() and len(_csv_fields(last)) < len(_csv_fields(header)):
-        return data[: last_nl + 1], last
+    header, last = _csv_fields(data[: data.find(b"\n")]), _csv_fields(data[last_nl + 1 :])
+    if any(f.strip() for f in last) and len(last) < len(header):
+        return data[: last_nl + 1], (header, last)
     return data, None
 
 
@@ -153,26 +154,26 @@ def _csv_fields(line: bytes) -> list[str]:
     return next(csv.reader([text]), [])
 
 
-def _read_raw(path: Path, cut: list | None = None, notes: list | None = None) -> pl.DataFrame:
-    """The file as read; a CSV's last line cut mid-row is left out and, with ``cut``, appended to it as (header, line)."""
+def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | None, list[str]]:
+    """The file as read, a CSV's last line cut mid-row left out; (frame, (header, cut line) fields or None, notes on the file)."""
     name = path.name.lower()
+    notes: list[str] = []
     try:
         if name.endswith(".parquet"):
-            return pl.read_parquet(path)
+            return pl.read_parquet(path), None, notes
         data = _gunzip_salvage(path, notes) if name.endswith(".gz") else path.read_bytes()
-        data, cut_line = _cut_last_line(data)
-        if cut_line is not None and cut is not None:
-            cut.append((data[: data.find(b"\n")], cut_line))
+        data, cut = _cut_last_line(data)
         source = io.BytesIO(data)
         # Everything as text first: a single "ERR" in a numeric column must cost
         # one value, not the whole file.
-        return pl.read_csv(
+        frame = pl.read_csv(
             source,
             infer_schema=False,
             null_values=["", "NA", "NaN", "nan", "null", "NULL", "None"],
             truncate_ragged_lines=True,
             encoding="utf8-lossy",
         )
+        return frame, cut, notes
     except (Exception, pl.exceptions.PanicException) as exc:  # polars raises several types for broken files, and panics on some
         raise QuarantineError(path, "file_unreadable", f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
@@ -499,16 +500,16 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
 def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Read one native log file (CSV, CSV.gz or Parquet) into contract columns."""
     path = Path(path)
-    cut, notes = [], []
-    frame, rejects = to_contract(_read_raw(path, cut, notes), path)
+    raw, cut, notes = _read_raw(path)
+    frame, rejects = to_contract(raw, path)
     rejects.notes += notes
     if cut:
-        header, line = cut[0]
-        names = [c.strip().lower() for c in _csv_fields(header)]
-        fields = [c.strip() for c in _csv_fields(line)]
+        names = [c.strip().lower() for c in cut[0]]
+        fields = [c.strip() for c in cut[1]]
+        # a key is trusted only if complete: not the last (possibly cut) field
         v, t = (fields[names.index(k)] if k in names and names.index(k) < len(fields) - 1 else None for k in ("vehicle_id", "trip_id"))
-        rule = "bad_row:truncated_line" if v and t else "bad_row:missing_key"
-        rejects.dropped[(v if v and t else None, t if v and t else None, rule)] += 1
+        key = (v, t, "bad_row:truncated_line") if v and t else (None, None, "bad_row:missing_key")
+        rejects.dropped[key] += 1
         rejects.details["bad_row:truncated_line"] = f"the last line is cut short ({len(fields)} of {len(names)} fields, no final newline): the file ends mid-row"
         rejects.notes.append(f"file_truncated: the last line is cut short ({len(fields)} of {len(names)} fields); that row is dropped")
     return frame, rejects
