@@ -155,25 +155,41 @@ def rc_polarisation_v(current_a, dt_s, r1_ohm, c1_f, v1_initial_v=0.0):
     return out
 
 
-_CHUNK = 64
+_MAX_LOG_SPAN = 300.0
+"""Largest decay, in e-folds, inside one chunk of :func:`_zoh_varying`: exp(300) stays
+well inside float range (about e^709), and a single step decays by at most e^-300 (already
+zero at double precision against the branch's own input)."""
 
 
 def _zoh_varying(x, decay, gain, y0):
     """y[k+1] = a_k y[k] + g_k x[k] for varying a_k, vectorised in chunks.
 
     Within a chunk, y[m] = A_m (y_start + sum_{j<m} g_j x_j / A_{j+1}) with
-    A_m = prod_{j<m} a_j; chunks of 64 steps keep 1/A within float range for
-    any tau of a second or more at 10 Hz, and the state carries over.
+    A_m = prod_{j<m} a_j. A chunk ends before its decay passes ``_MAX_LOG_SPAN``
+    e-folds, so 1/A stays within float range; the state carries over. Each
+    term's weight A_m / A_{j+1} is at most 1, so the rounding error is relative
+    to the latest inputs, not to the large 1/A: stable for any chunk length.
+    A trip of 30 min at 1 Hz with tau = 5 s is 2 chunks (64-step chunks made it 28).
     """
     out = np.empty(x.size)
+    if x.size == 0:
+        return out
+    fold = np.minimum(-np.log(np.maximum(decay, 1e-300)), _MAX_LOG_SPAN)  # e-folds per step, >= 0
+    total = np.cumsum(fold)
+    starts = [0]
+    while True:  # each chunk: the longest run whose e-folds stay within the span
+        base = total[starts[-1] - 1] if starts[-1] else 0.0
+        nxt = int(np.searchsorted(total, base + _MAX_LOG_SPAN, side="right"))
+        nxt = max(nxt, starts[-1] + 1)
+        if nxt >= x.size:
+            break
+        starts.append(nxt)
     y = y0
-    for start in range(0, x.size, _CHUNK):
-        a = decay[start : start + _CHUNK]
-        log_a = np.log(np.maximum(a, 1e-300))
-        cum = np.cumsum(log_a)  # log A_{m+1}, m = 0..len-1
-        terms = gain[start : start + _CHUNK] * x[start : start + _CHUNK] * np.exp(-cum)
+    for start, end in zip(starts, starts[1:] + [x.size], strict=True):
+        cum = -np.cumsum(fold[start:end])  # log A_{m+1}, m = 0..len-1
+        terms = gain[start:end] * x[start:end] * np.exp(-cum)
         block = np.exp(cum) * (y + np.cumsum(terms))
-        out[start : start + a.size] = block
+        out[start:end] = block
         y = float(block[-1])
     return out
 
@@ -535,6 +551,37 @@ def _solve(design_lin, polar_unit, voltage, n_voc):
     return result.x, float(residual @ residual)
 
 
+class _TauProfile:
+    """The residual sum of squares of :func:`_solve` as a function of tau, cheaply.
+
+    The design is the fixed columns X (Voc basis, -I) plus one column -u_tau that
+    changes with tau. With X = Q R factored once, the fit with the extra column
+    is a projection: u' = u - Q Q^T u, beta = u'.v' / u'.u', SSR = v'.v' - beta u'.v'
+    (v' = v - Q Q^T v), O(n k) per tau instead of a full solve. Where that
+    unconstrained solution has R1 = beta >= 0 and R0 >= 0 it is also the
+    bounded one (the problem is convex); otherwise :func:`_solve` decides.
+    """
+
+    def __init__(self, design_lin: np.ndarray, voltage: np.ndarray, n_voc: int):
+        self.design_lin, self.voltage, self.n_voc = design_lin, voltage, n_voc
+        self.q, self.r = np.linalg.qr(design_lin)
+        self.v_perp = voltage - self.q @ (self.q.T @ voltage)
+        self.vv = float(self.v_perp @ self.v_perp)
+
+    def solve(self, polar_unit: np.ndarray) -> tuple[np.ndarray, float]:
+        col = -polar_unit
+        u_perp = col - self.q @ (self.q.T @ col)
+        uu = float(u_perp @ u_perp)
+        if uu > 1e-12 * max(float(col @ col), 1e-300):
+            uv = float(u_perp @ self.v_perp)
+            beta = uv / uu
+            if beta >= 0.0:
+                theta_x = np.linalg.solve(self.r, self.q.T @ (self.voltage - beta * col))
+                if theta_x[self.n_voc] >= 0.0:
+                    return np.r_[theta_x, beta], max(self.vv - beta * uv, 0.0)
+        return _solve(self.design_lin, polar_unit, self.voltage, self.n_voc)
+
+
 def identify_battery(
     voltage_v,
     current_a,
@@ -630,8 +677,10 @@ def identify_battery(
     n_voc = degree + 1
     design_lin = np.column_stack([_scaled_basis(soc_frac, degree, centre, half), -i])
 
+    profile = _TauProfile(design_lin, v, n_voc)
+
     def ssr_at(tau_s):
-        return _solve(design_lin, _polarisation_unit(i, dt, slices, tau_s), v, n_voc)
+        return profile.solve(_polarisation_unit(i, dt, slices, tau_s))
 
     grid = np.sort(np.asarray(tau_grid_s, dtype=float))
     grid_ssr = np.array([ssr_at(tau)[1] for tau in grid])
