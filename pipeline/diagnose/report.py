@@ -41,7 +41,7 @@ def report_dict(d) -> dict:
 def markdown_summary(d) -> str:
     lines = [f"# Diagnosis of {d.dataset}", ""]
     b, f = d.baseline, d.final
-    lines.append(f"{d.n_trips} trips. Baseline on held-out trips: trip-energy MAPE {b['trip_energy_mape_pct']:.2f} %, power RMSE {b['power_rmse_w']:.0f} W.")
+    lines.append(f"{d.n_trips} trips. Baseline on held-out trips: trip-energy MAPE {b['trip_energy_mape_pct']:.2f} %, power RMSE {b['power_rmse_w']:.0f} W (of 10 s means, as every power RMSE here; `model_summary`'s is per sample).")
     lines.append("")
     if not d.findings and not d.near_misses:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
