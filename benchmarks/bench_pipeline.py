@@ -180,7 +180,7 @@ def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: b
         v = stages.get(k)
         row[f"{k}_msps"] = n / v / 1e6 if v else float("nan")
     db = work / "local.duckdb"
-    row["ingest_s"], row["ingest_peak_mb"], _ = timed_child(_evpipe("ingest", str(source), "--db", str(db), "--no-progress"))
+    row["ingest_s"], row["ingest_peak_mb"], _ = timed_child(_evpipe("ingest", str(source), "--db", str(db), "--no-progress", "--executor", "local"))
     dbp = work / "procs.duckdb"
     row["ingest_procs_s"], row["ingest_procs_peak_mb"], _ = timed_child(
         _evpipe("ingest", str(source), "--db", str(dbp), "--no-progress", "--executor", "processes", "--workers", str(workers))

@@ -6,7 +6,10 @@ the database is serial. So an executor is just an ordered map of
 ``process_file_task`` over the changed files, with a bounded number in
 flight so memory stays flat however many files a run has:
 
-- ``local``: one process, file after file (the default; no start-up cost);
+- ``auto`` (the default): ``processes`` when the run has at least
+  ``AUTO_MIN_FILES`` changed files and the machine more than one core,
+  else ``local``;
+- ``local``: one process, file after file (no start-up cost);
 - ``processes``: ``concurrent.futures.ProcessPoolExecutor`` with ``workers``
   processes on this machine;
 - ``dask``: a ``dask.distributed`` cluster at ``scheduler`` (``tcp://host:8786``),
@@ -30,14 +33,20 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 
-EXECUTORS = ("local", "processes", "dask")
+EXECUTORS = ("auto", "local", "processes", "dask")
+
+AUTO_MIN_FILES = 400
+"""Changed files from which ``auto`` starts a process pool. Spawning a worker (interpreter,
+polars, numpy, scipy) costs about 1.5 s and a file 20-40 ms in-process, so a pool pays
+only on runs of tens of seconds; on 2 cores it then ingests about 1.3x faster
+(docs/benchmarks_last_run.md, 50 M samples: 940 s local, 705 s processes)."""
 
 
 @dataclass(frozen=True)
 class ExecutorConfig:
     """How to run the per-file stages: ``kind`` in EXECUTORS; ``workers`` processes; Dask ``scheduler`` address."""
 
-    kind: str = "local"
+    kind: str = "auto"
     workers: int | None = None
     scheduler: str | None = None
 
@@ -48,6 +57,13 @@ class ExecutorConfig:
             raise ValueError(f"workers must be at least 1, got {self.workers}")
         if self.scheduler and self.kind != "dask":
             raise ValueError("--scheduler needs --executor dask")
+
+    def resolved(self, n_tasks: int) -> ExecutorConfig:
+        """The executor ``auto`` stands for on a run of ``n_tasks`` changed files (others as they are)."""
+        if self.kind != "auto":
+            return self
+        pool = n_tasks >= AUTO_MIN_FILES and self.n_workers > 1
+        return ExecutorConfig("processes" if pool else "local", self.workers)
 
     @property
     def n_workers(self) -> int:
@@ -66,6 +82,7 @@ class FileTask:
 
 def ordered_map(fn, tasks: Iterable, config: ExecutorConfig, *args) -> Iterator:
     """``fn(task, *args)`` for every task, yielded in task order, at most 2 x workers in flight."""
+    config = config.resolved(len(tasks) if isinstance(tasks, list | tuple) else AUTO_MIN_FILES)
     if config.kind == "local":
         for task in tasks:
             yield fn(task, *args)

@@ -330,6 +330,9 @@ def ingest(
             tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
 
         pending_samples = 0
+        executor = executor.resolved(len(tasks))
+        if len(tasks):
+            log.info("%d changed files on the %s executor%s", len(tasks), executor.kind, f" ({executor.n_workers} workers)" if executor.kind != "local" else "")
         snapshot = dict(state.trips) if executor.kind != "local" else state.trips
         for task, fr in zip(tasks, parallel.ordered_map(process_file_task, tasks, executor, source, snapshot, samples_folder), strict=True):
             if executor.kind != "local":

@@ -92,3 +92,14 @@ def test_executor_options_are_checked():
         ExecutorConfig("processes", scheduler="tcp://127.0.0.1:8786")
     out = subprocess.run([sys.executable, "-m", "pipeline.cli", "ingest", ".", "--executor", "local", "--workers", "0"], capture_output=True, text=True)
     assert out.returncode == 2 and "workers must be at least 1" in out.stderr
+
+
+def test_auto_executor_pools_only_large_runs():
+    from pipeline.parallel import AUTO_MIN_FILES
+
+    auto = ExecutorConfig(workers=2)
+    assert auto.kind == "auto"
+    assert auto.resolved(AUTO_MIN_FILES - 1).kind == "local"  # a pool would cost more than it saves
+    assert auto.resolved(AUTO_MIN_FILES) == ExecutorConfig("processes", workers=2)
+    assert ExecutorConfig(workers=1).resolved(10 * AUTO_MIN_FILES).kind == "local"  # one core: nothing to share
+    assert ExecutorConfig("local").resolved(10 * AUTO_MIN_FILES).kind == "local"  # an explicit choice stands
