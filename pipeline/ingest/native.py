@@ -275,6 +275,14 @@ def _normalise_names(raw: pl.DataFrame, path: Path) -> pl.DataFrame:
     Unknown columns whose trimmed names collide keep their names as read.
     """
     cleaned = [c.replace("\ufeff", "").strip() for c in raw.columns]
+    # A header without a name: a trailing comma (many loggers write one) gives an empty
+    # column, dropped; one with values is kept as an extra column under its position.
+    unnamed = [i for i, n in enumerate(cleaned) if not n]
+    if unnamed:
+        empty = {raw.columns[i] for i in unnamed if raw[raw.columns[i]].null_count() == raw.height}
+        keep = [i for i, c in enumerate(raw.columns) if c not in empty]
+        raw = raw.select([raw.columns[i] for i in keep])
+        cleaned = [cleaned[i] or f"unnamed_column_{i + 1}" for i in keep]
     bases = Counter(b for b in (re.sub(r"_duplicated_\d+$", "", n) for n in cleaned) if b in CONTRACT_SAMPLE_COLUMNS)
     twice = sorted(b for b, k in bases.items() if k > 1)
     if twice:

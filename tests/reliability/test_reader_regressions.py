@@ -182,14 +182,37 @@ def test_a_last_record_with_a_quoted_newline_is_not_taken_for_a_cut_line(tmp_pat
     assert (s.files_quarantined, s.rows_stored, s.rows_rejected) == (0, 20, 0)
 
 
-def test_a_reader_failure_on_one_file_quarantines_it_and_the_batch_goes_on(tmp_path):
-    text = csv_bytes(make_trip(20)).decode().splitlines()
-    odd = "\n".join([text[0] + ","] + text[1:]) + "\n"  # a trailing comma after the header's last name
-    s, db = _ingest(tmp_path, {"good.csv": GOOD_CSV, "odd.csv": odd.encode()})
-    # (the reader does not yet handle this header; until it does, the file is quarantined by name)
+def test_a_reader_failure_on_one_file_quarantines_it_and_the_batch_goes_on(tmp_path, monkeypatch):
+    from pipeline.ingest import native
+
+    real = native.to_contract
+
+    def failing(raw, path):  # a reader bug that only this file's content triggers
+        if path.name == "odd.csv":
+            raise KeyError("a bug in the reader")
+        return real(raw, path)
+
+    monkeypatch.setattr(native, "to_contract", failing)
+    s, db = _ingest(tmp_path, {"good.csv": GOOD_CSV, "odd.csv": GOOD_CSV.replace(b"T", b"T", 1)})
     assert (s.files_ingested, s.files_quarantined, s.rows_stored) == (1, 1, 60)
     ((rule, reason),) = q(db, "select rule, reason from quarantine")
-    assert rule == "reader_error" and reason.startswith("ColumnNotFoundError")
+    assert rule == "reader_error" and reason == "KeyError: 'a bug in the reader'"
+
+
+def test_a_header_with_a_trailing_comma_is_read(tmp_path):
+    """Many loggers end every line with a comma: the unnamed empty column is dropped (it made the
+    reader fail before); an unnamed column with values is kept under its position."""
+    text = csv_bytes(make_trip(20)).decode().splitlines()
+    trailing = "\n".join(line + "," for line in text) + "\n"
+    other = csv_bytes(make_trip(20, trip_id="t2")).decode().splitlines()
+    valued = "\n".join([other[0] + ","] + [line + ",7" for line in other[1:]]) + "\n"
+    s, db = _ingest(tmp_path, {"trailing.csv": trailing.encode(), "valued.csv": valued.encode()})
+    assert (s.files_ingested, s.files_quarantined, s.rows_stored, s.rows_rejected) == (2, 0, 40, 0)
+    n_cols = len(text[0].split(",")) + 1
+    ((t1,), (t2,)) = q(db, "select samples_file from trips order by trip_id")
+    folder = samples_dir(db)
+    assert f"unnamed_column_{n_cols}" not in pl.read_parquet(folder / t1).columns
+    assert pl.read_parquet(folder / t2)[f"unnamed_column_{n_cols}"].to_list() == ["7"] * 20
 
 
 def test_a_long_vehicle_id_that_is_kept_keeps_its_samples_in_the_view(tmp_path):
