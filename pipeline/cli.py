@@ -41,6 +41,7 @@ def _cmd_ingest(args) -> int:
             batch_files=args.batch_files,
             progress=None if not args.no_progress else False,
             executor=executor,
+            retry_quarantined=args.retry_quarantined,
         )
     except DatabaseLocked as exc:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
@@ -189,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-runs", type=int, default=None, help=argparse.SUPPRESS)
     s.add_argument("--batch-files", type=int, default=200, help="publish after this many changed files (default 200)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    s.add_argument("--retry-quarantined", action="store_true", help="read quarantined files again even if unchanged (e.g. after upgrading evpipe)")
     s.add_argument("--executor", choices=["auto", "local", "processes", "dask"], default="auto", help="where the per-file stages run: auto (default: processes from 400 changed files on a machine with more than one core, else local), local (one process), processes (a pool on this machine), dask (a dask.distributed cluster)")
     s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes for --executor processes, or of the local Dask cluster (default: one per core)")
     s.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a local cluster); workers must see the database folder at the same path")

@@ -254,11 +254,14 @@ def ingest(
     progress: bool | None = None,
     on_batch: Callable[[int], None] | None = None,
     executor: ExecutorConfig = ExecutorConfig(),  # noqa: B008 - frozen, safe as default
+    retry_quarantined: bool = False,
 ) -> RunSummary:
     """Ingest every new or changed file under ``source_dir`` into ``db_path``.
 
     ``executor`` says where the per-file stages run (``pipeline.parallel``);
-    every executor gives the same database.
+    every executor gives the same database. A quarantined file is read again
+    only when it changes, or with ``retry_quarantined`` (after an upgrade of
+    the readers, say).
 
     Raises ``store.DatabaseLocked`` when another writer holds the database and
     ``FileNotFoundError`` when ``source_dir`` does not exist.
@@ -315,6 +318,9 @@ def ingest(
             stat = path.stat()
             prev = state.files.get(str(path))
             still_quarantined = str(path) in state.quarantined_files
+            if still_quarantined and retry_quarantined:
+                tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, file_digest(path)))
+                continue
             if prev and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns:
                 summary.files_unchanged += 1
                 summary.files_still_quarantined += still_quarantined

@@ -226,3 +226,25 @@ def test_a_long_vehicle_id_that_is_kept_keeps_its_samples_in_the_view(tmp_path):
     (tmp_path / "b").mkdir()
     s, db = _ingest(tmp_path / "b", {"a.csv": csv_bytes(BASE.with_columns(vehicle_id=pl.lit("v" * 121)))})
     assert s.rows_rejected == 60 and q(db, "select rule from quarantine") == [("bad_row",)]
+
+
+def test_retry_quarantined_reads_a_quarantined_file_again(tmp_path, monkeypatch):
+    """A file quarantined by a reader that has since been fixed is read again only on request."""
+    from pipeline.ingest import native
+
+    real = native.to_contract
+
+    def failing(raw, path):
+        raise KeyError("a bug in the reader")
+
+    monkeypatch.setattr(native, "to_contract", failing)
+    s, db = _ingest(tmp_path, {"a.csv": GOOD_CSV})
+    assert s.files_quarantined == 1
+    monkeypatch.setattr(native, "to_contract", real)  # the upgrade
+    src = tmp_path / "logs"
+    again = run.ingest(src, db, progress=False)
+    assert (again.files_unchanged, again.files_still_quarantined, again.rows_stored) == (1, 1, 0)
+    retried = run.ingest(src, db, progress=False, retry_quarantined=True)
+    assert (retried.files_ingested, retried.files_quarantined, retried.rows_stored, retried.exit_code) == (1, 0, 60, 0)
+    assert q(db, "select status from source_files") == [("ingested",)]
+    assert all(n == 0 for n in run_checks(db).values()), run_checks(db)
