@@ -30,8 +30,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "real_data" / "bmw_i3_tu
 
 def aux_extra_w(temp_c: float, p: dict) -> float:
     """The `auxiliary_load` term above the constant load (pipeline/diagnose/terms.py)."""
-    th = p["heating_below_c"]
-    return p["heating_w_per_k"] * max(th - temp_c, 0.0) + p["cooling_w_per_k"] * max(temp_c - th - 6.0, 0.0)
+    return p["heating_w_per_k"] * max(p["heating_below_c"] - temp_c, 0.0) + p["cooling_w_per_k"] * max(temp_c - p["cooling_above_c"], 0.0)
 
 
 def main() -> None:

@@ -262,39 +262,76 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         return sel.Group(term.effect, Xb, lo, hi), Xs
 
     profiles: dict[str, tuple[float, float]] = {}
+    profiles2: dict[str, tuple[float, float]] = {}  # the second threshold's (Term.grid2)
+
+    def profile_over(term, current, candidates, rows):
+        """(SSE of the fit with the term at each threshold in ``candidates``, in order; columns)."""
+        sses = []
+        for th in candidates:
+            grp, _ = candidate_groups(term, st, th)
+            groups = [*current, grp]
+            coef = sel.fit_groups(groups, rows, blocks)
+            X = np.hstack([gg.X for gg in groups])
+            sses.append(float(np.sum((y[rows] - X[rows] @ coef) ** 2 * blocks.dur[rows])))
+        return sses, X.shape[1]
+
+    def profile_interval(grid, sses, limit):
+        """The grid values whose SSE is within ``limit``, widened by one grid step either side."""
+        inside = [t for t, v in zip(grid, sses, strict=True) if v <= limit]
+        # the grid's resolution bounds what the profile can say: one step either side (a
+        # quantised covariate, e.g. SOC logged in 0.5 % steps, gives every threshold up to
+        # the next logged value the same columns)
+        grid = list(grid)
+        i, j = grid.index(min(inside)), grid.index(max(inside))
+        step_lo = grid[i] - grid[i - 1] if i > 0 else (grid[1] - grid[0] if len(grid) > 1 else 0.0)
+        step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
+        return (min(inside) - step_lo, max(inside) + step_hi)
 
     def best_threshold(term, current):
         if not term.grid:
             return None
         rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
-        best, best_sse = None, np.inf
-        profile = []
-        for th in term.grid:
-            grp, _ = candidate_groups(term, st, th)
-            groups = [*current, grp]
-            coef = sel.fit_groups(groups, rows, blocks)
-            X = np.hstack([gg.X for gg in groups])
-            sse = float(np.sum((y[rows] - X[rows] @ coef) ** 2 * blocks.dur[rows]))
-            profile.append((th, sse))
-            if sse < best_sse:
-                best, best_sse = th, sse
+        if not term.grid2:
+            grid = list(term.grid)
+            sses, k = profile_over(term, current, grid, rows)
+            best = grid[int(np.argmin(sses))]  # the first of equal minima
+        else:
+            # Two thresholds (heating below, cooling above): heating with cooling a typical 6 K
+            # higher, then cooling given heating, then (if cooling moved) heating given cooling.
+            first, _ = profile_over(term, current, [(h, h + 6.0) for h in term.grid], rows)
+            h = term.grid[int(np.argmin(first))]
+            grid2 = [c for c in term.grid2 if c > h]
+            sses2, _ = profile_over(term, current, [(h, c) for c in grid2], rows)
+            c = grid2[int(np.argmin(sses2))]
+            # The typical offset stands unless the data reject it: the onset of cooling rests on
+            # the few warm trips, and their block power is mostly noise. (A threshold picked by
+            # the smallest SSE alone, in sample or held out, fitted that noise on a foreign fleet
+            # and made its trips never fitted worse.)
+            grp_c, _ = candidate_groups(term, st, (h, c))
+            k2 = sum(gg.X.shape[1] for gg in (*current, grp_c))
+            deff2 = sel.design_effect([*current, grp_c], rows, blocks)
+            if (h + 6.0) in grid2 and sses2[grid2.index(h + 6.0)] <= min(sses2) * (1.0 + 3.84 * deff2 / max(rows.size - k2, 1)):
+                c = h + 6.0
+            if c == h + 6.0:  # nothing moved: the first profile stands
+                grid, sses, best = list(term.grid), first, (h, c)
+                k = sum(gg.X.shape[1] for gg in (*current, grp_c))
+            else:
+                grid = [t for t in term.grid if t < c]
+                sses, k = profile_over(term, current, [(t, c) for t in grid], rows)
+                best = (grid[int(np.argmin(sses))], c)
+        best_sse = min(sses)
         # Profile interval: thresholds whose SSE lies within chi2(1, 95 %) of the best, with the
         # residual variance per unit weight estimated at the best. Blocks of one trip share
         # their grade and filter errors, so the variance is inflated by the design effect of
         # the term's coefficient (trip-clustered over naive variance, at least 1).
-        n_eff = max(rows.size - X.shape[1], 1)
+        n_eff = max(rows.size - k, 1)
         grp_best, _ = candidate_groups(term, st, best)
         deff = sel.design_effect([*current, grp_best], rows, blocks)
         limit = best_sse * (1.0 + 3.84 * deff / n_eff)
-        inside = [t for t, v in profile if v <= limit]
-        # the grid's resolution bounds what the profile can say: one step either side (a
-        # quantised covariate, e.g. SOC logged in 0.5 % steps, gives every threshold up to
-        # the next logged value the same columns)
-        grid = list(term.grid)
-        i, j = grid.index(min(inside)), grid.index(max(inside))
-        step_lo = grid[i] - grid[i - 1] if i > 0 else (grid[1] - grid[0] if len(grid) > 1 else 0.0)
-        step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
-        profiles[term.effect] = (min(inside) - step_lo, max(inside) + step_hi)
+        profiles[term.effect] = profile_interval(grid, sses, limit)
+        if term.grid2:
+            limit2 = min(sses2) * (1.0 + 3.84 * deff / n_eff)
+            profiles2[term.effect] = profile_interval(grid2, sses2, limit2)
         return best
 
     def pseudo_trips():
@@ -466,7 +503,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 hi_p = term.parameters(dict(zip(term.names, ci[:, 1].tolist(), strict=True)), th, ctx)
                 for name_p, val in params_.items():
                     a, b = lo_p.get(name_p), hi_p.get(name_p)
-                    if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p != term.threshold_name and a != b:
+                    if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p not in (term.threshold_name, term.threshold2_name) and a != b:
                         lo_v, hi_v = min(a, b), max(a, b)
                         if name_p in term.assumed_rel_95:
                             extra = abs(val) * term.assumed_rel_95[name_p]
@@ -474,6 +511,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                         intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
             if term.threshold_name and term.effect in profiles:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
+            if term.threshold2_name and term.effect in profiles2:
+                intervals[term.threshold2_name] = [float(profiles2[term.effect][0]), float(profiles2[term.effect][1])]
         active_s = term.active(st, th) if term.active else np.ones(st.v.size, bool)
         active_b = np.bincount(of_sample, weights=active_s.astype(float) * dt_s, minlength=nb) > 0
         share = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur * active_b) / total_abs * 100.0) if total_abs > 0 else 0.0
@@ -669,7 +708,7 @@ def _where(term, th) -> str:
         "regen_low_speed_cutoff": f"braking samples with speed < {th} km/h",
         "regen_soc_limit": f"braking samples with SOC > {th} %",
         "regen_power_limit": f"braking samples asking more than {th} kW of regeneration",
-        "auxiliary_load": f"all samples, more below {th} degC and above {th + 6 if th is not None else 0} degC, standing included",
+        "auxiliary_load": f"all samples, more below {th[0]} degC and above {th[1]} degC, standing included" if isinstance(th, tuple) else "all samples, standing included",
         "air_density": "aerodynamic drag at speed, scaled across trips by temperature",
         "rolling_temperature": "rolling resistance in the cold",
         "rolling_speed": "rolling resistance at high speed",

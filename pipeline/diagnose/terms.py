@@ -113,6 +113,10 @@ class Term:
     null_field: str  # the State field the null scrambles
     grid: tuple[float, ...] = ()  # threshold values to profile (empty: none)
     threshold_name: str = ""
+    # A second threshold profiled with the first (the threshold is then the pair): the onset
+    # of cooling, which no fixed offset from the heating threshold describes on every car.
+    grid2: tuple[float, ...] = ()
+    threshold2_name: str = ""
     per_trip: bool = False
     active: Callable[[State, float | None], np.ndarray] | None = None  # where it acts (location)
     where: str = ""
@@ -208,9 +212,15 @@ def _power_cap(st: State, cap_kw):
     return _col(np.clip(-st.regen_battery_w - cap_kw * 1000.0, 0.0, None))
 
 
-def _aux(st: State, t_heat_c):
+def _aux(st: State, thresholds):
+    t_heat_c, t_cool_c = thresholds
     t = np.where(np.isfinite(st.temp_c), st.temp_c, 20.0)
-    return np.column_stack([np.clip(t_heat_c - t, 0.0, None), np.clip(t - (t_heat_c + 6.0), 0.0, None)])
+    return np.column_stack([np.clip(t_heat_c - t, 0.0, None), np.clip(t - t_cool_c, 0.0, None)])
+
+
+def _aux_w(c: dict, th, temp_c: float) -> float:
+    """The climate load of the ``auxiliary_load`` term at one temperature [W], above the constant load."""
+    return c["heating_w_per_k"] * max(th[0] - temp_c, 0.0) + c["cooling_w_per_k"] * max(temp_c - th[1], 0.0)
 
 
 def _slip(st: State, _):
@@ -254,12 +264,16 @@ TERMS: tuple[Term, ...] = (
     Term(
         "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k"), ((0.0, 500.0), (0.0, 500.0)), "trip", "temp_c",
         grid=tuple(float(x) / 2 for x in range(24, 49)), threshold_name="heating_below_c",
-        active=lambda st, th: np.isfinite(st.temp_c) & ((st.temp_c < th) | (st.temp_c > th + 6)),
+        grid2=tuple(float(x) / 2 for x in range(32, 73)), threshold2_name="cooling_above_c",
+        active=lambda st, th: np.isfinite(st.temp_c) & ((st.temp_c < th[0]) | (st.temp_c > th[1])),
         parameters=lambda c, th, ctx: {
             # the climate load itself, on top of the constant auxiliary power the baseline has
-            "aux_power_w_at_0c": c["heating_w_per_k"] * max(th - 0.0, 0.0) + c["cooling_w_per_k"] * max(0.0 - th - 6, 0.0),
-            "aux_power_w_at_20c": c["heating_w_per_k"] * max(th - 20.0, 0.0) + c["cooling_w_per_k"] * max(20.0 - th - 6, 0.0),
-            "heating_w_per_k": c["heating_w_per_k"], "cooling_w_per_k": c["cooling_w_per_k"], "heating_below_c": th,
+            "aux_power_w_at_0c": _aux_w(c, th, 0.0),
+            "aux_power_w_at_20c": _aux_w(c, th, 20.0),
+            "aux_power_w_at_30c": _aux_w(c, th, 30.0),
+            "heating_w_per_k": c["heating_w_per_k"], "cooling_w_per_k": c["cooling_w_per_k"],
+            "heating_below_c": th[0], "cooling_above_c": th[1],
+            "constant_aux_power_w": ctx.get("aux_w", float("nan")),
         },
         explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({p['aux_power_w_at_0c']:.0f} W at 0 degC, {p['aux_power_w_at_20c']:.0f} W at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
     ),

@@ -50,6 +50,11 @@ def test_effect_named_first_and_parameter_recovered(concealed, effect, seed, key
     want = case.truth(effect)[key]
     if key == "aux_power_w_at_0c":
         assert got == pytest.approx(want, rel=tolerance)
+        p, truth = case.finding(effect)["parameters"], case.truth(effect)
+        # the onset of cooling is profiled too (the simulator's lies 4-8 K above the heating threshold)
+        assert abs(p["cooling_above_c"] - truth["cooling_threshold_c"]) <= 2.0, (p, truth)
+        # cooling rests on the few warm trips of a Munich-like climate: +34 % here
+        assert p["aux_power_w_at_30c"] == pytest.approx(truth["aux_power_w_at_30c"], rel=0.4)
     else:
         assert abs(got - want) <= tolerance
     f = case.finding(effect)
