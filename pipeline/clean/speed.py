@@ -25,17 +25,60 @@ MAX_ACCEL_MPS2 = 8.0
 FILTER_ORDER = 2
 CUTOFF_MAX_HZ = 1.0
 """Longitudinal vehicle dynamics sit below about 1 Hz (driver and powertrain bandwidth)."""
+CUTOFF_LOW_RATE_HZ = 0.5
+"""Cut-off below ``NOISE_ADAPTIVE_FROM_HZ``, where the noise cannot be told from the driving."""
+CUTOFF_MIN_HZ = 0.2
+CUTOFF_STEP_HZ = 0.05
+"""Noise-adapted cut-offs are rounded down to this step (a few filter designs per fleet, cached)."""
 CUTOFF_NYQUIST_FRACTION = 0.6
 """At low sample rates the cut-off is this fraction of Nyquist, so noise near Nyquist is still cut."""
+NOISE_ADAPTIVE_FROM_HZ = 4.0
+"""From this rate on, the speed's second differences are mostly noise (real driving changes
+acceleration by under about 0.06 m/s over 0.25 s), so the noise can be measured."""
+ACCEL_NOISE_TARGET_MPS2 = 0.05
+"""Acceleration noise the cut-off aims at. Noise in the acceleration turns into energy where the
+power changes sign, through the unequal drive and regen efficiencies: on an outside fleet logged
+at 5 Hz with 0.35 km/h of speed noise, the baseline's trip energy came out +2.45 % high with a
+1 Hz cut-off (0.2 m/s^2 of noise) and +0.60 % with 0.5 Hz; without the noise +0.19 % and +0.17 %."""
 
 
-def lowpass_cutoff_hz(sample_rate_hz: float) -> float:
-    """Cut-off [Hz] for a sample rate [Hz]: min(1 Hz, 0.6 * Nyquist).
+def speed_noise_sd_mps(v_mps: np.ndarray, segment_id: np.ndarray) -> float:
+    """Standard deviation [m/s] of white noise on a speed signal, from its second differences.
 
-    >>> lowpass_cutoff_hz(1.0), lowpass_cutoff_hz(10.0)
-    (0.3, 1.0)
+    White noise of sd s gives second differences of sd sqrt(6) s; a robust scale (1.4826 MAD)
+    of the moving samples' second differences, inside segments, over sqrt(6). 0 with fewer
+    than 50 such samples.
     """
-    return min(CUTOFF_MAX_HZ, CUTOFF_NYQUIST_FRACTION * sample_rate_hz / 2.0)
+    v = np.asarray(v_mps, dtype=float)
+    seg = np.asarray(segment_id)
+    if v.size < 3:
+        return 0.0
+    d2 = v[2:] - 2.0 * v[1:-1] + v[:-2]
+    ok = (seg[2:] == seg[:-2]) & (v[1:-1] > 1.0) & np.isfinite(d2)
+    if ok.sum() < 50:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(d2[ok])) / np.sqrt(6.0))
+
+
+def lowpass_cutoff_hz(sample_rate_hz: float, noise_sd_mps: float = 0.0) -> float:
+    """Cut-off [Hz] for a sample rate [Hz] and, from ``NOISE_ADAPTIVE_FROM_HZ``, the speed noise [m/s].
+
+    Below that rate: min(0.5 Hz, 0.6 Nyquist). From it on: the cut-off at which white speed
+    noise of sd s leaves ``ACCEL_NOISE_TARGET_MPS2`` of acceleration noise, var(a) =
+    (8 pi^2 / 3) s^2 fc^3 / fs for an ideal low-pass, within [0.2, 1] Hz (a clean signal keeps
+    1 Hz), rounded down to 0.05 Hz.
+
+    >>> lowpass_cutoff_hz(1.0), lowpass_cutoff_hz(2.0), lowpass_cutoff_hz(10.0), lowpass_cutoff_hz(5.0, 0.35 / 3.6)
+    (0.3, 0.5, 1.0, 0.35)
+    """
+    fc = CUTOFF_NYQUIST_FRACTION * sample_rate_hz / 2.0
+    if sample_rate_hz < NOISE_ADAPTIVE_FROM_HZ:
+        return min(CUTOFF_LOW_RATE_HZ, fc)
+    if noise_sd_mps > 0.0:
+        fc_noise = (3.0 * sample_rate_hz * ACCEL_NOISE_TARGET_MPS2**2 / (8.0 * np.pi**2 * noise_sd_mps**2)) ** (1.0 / 3.0)
+        fc_noise = max(CUTOFF_MIN_HZ, np.floor(fc_noise / CUTOFF_STEP_HZ + 1e-9) * CUTOFF_STEP_HZ)
+        return float(min(fc, CUTOFF_MAX_HZ, round(fc_noise, 2)))
+    return min(fc, CUTOFF_MAX_HZ)
 
 
 def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tuple[np.ndarray, np.ndarray, list[CleaningEvent]]:
@@ -85,7 +128,8 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
 def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent]:
     """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0."""
     v = np.asarray(speed_kmh, dtype=float) / 3.6
-    fc = lowpass_cutoff_hz(sample_rate_hz)
+    noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
+    fc = lowpass_cutoff_hz(sample_rate_hz, noise)
     sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
     zi = _sosfilt_zi_cached(FILTER_ORDER, fc, sample_rate_hz)
     out = v.copy()
@@ -102,7 +146,9 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
         "speed_lowpass",
         "filtered",
         n_filtered,
-        f"Butterworth order {FILTER_ORDER}, cut-off {fc:.2f} Hz at {sample_rate_hz:.2f} Hz, forward-backward (zero phase), per segment",
+        f"Butterworth order {FILTER_ORDER}, cut-off {fc:.2f} Hz at {sample_rate_hz:.2f} Hz"
+        + (f" (speed noise {noise * 3.6:.2f} km/h sd)" if noise > 0 else "")
+        + ", forward-backward (zero phase), per segment",
     )
     return out, event
 
@@ -155,4 +201,4 @@ def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:
 
 
 segments = _segments
-__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "segments", "runs"]
+__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "segments", "runs"]

@@ -184,3 +184,37 @@ def test_trip_without_battery_channels_is_kept_without_power():
 def test_too_short_trip_is_rejected_with_rule():
     with pytest.raises(TripRejected, match="trip_too_short"):
         clean_trip(make_trip(5))
+
+
+@pytest.mark.parametrize("rate_hz", [2.0, 5.0, 10.0, 20.0])
+def test_speed_noise_does_not_become_acceleration_noise(rate_hz):
+    """Acceleration noise turns into energy through the unequal drive and regen efficiencies
+    (an outside 5 Hz fleet: +2.45 % trip energy with a 1 Hz cut-off, +0.60 % with 0.5 Hz)."""
+    n = int(600 * rate_hz)
+    t = np.arange(n) / rate_hz
+    truth = 50 + 20 * np.sin(t / 60.0)
+    noisy = truth + np.random.default_rng(4).normal(0, 0.35, n)  # km/h, a typical wheel-speed signal
+    a = clean_trip(make_trip(n, rate_hz, speed_kmh=noisy)).frame["accel_mps2"].to_numpy()
+    a_true = np.gradient(truth / 3.6, t)
+    inner = slice(int(10 * rate_hz), n - int(10 * rate_hz))  # away from the ends' padding
+    assert np.std(a[inner] - a_true[inner]) < 0.1  # m/s^2; a 1 Hz cut-off gave 0.15-0.2 at 5-20 Hz
+
+
+@pytest.mark.parametrize("rate_hz", [5.0, 10.0, 20.0])
+def test_cutoff_adapts_to_the_measured_speed_noise(rate_hz):
+    from pipeline.clean.speed import speed_noise_sd_mps
+
+    n = int(900 * rate_hz)
+    t = np.arange(n) / rate_hz
+    truth = 50 + 20 * np.sin(t / 60.0) + 8 * np.sin(t / 7.0)  # km/h, accelerations up to ~0.5 m/s^2
+    seg = np.zeros(n, int)
+    for sd_kmh in (0.2, 0.5):
+        noisy = truth + np.random.default_rng(5).normal(0, sd_kmh, n)
+        assert speed_noise_sd_mps(noisy / 3.6, seg) * 3.6 == pytest.approx(sd_kmh, rel=0.1)
+    detail = {e.rule: e.detail for e in clean_trip(make_trip(n, rate_hz, speed_kmh=truth + np.random.default_rng(5).normal(0, 0.5, n))).events}["speed_lowpass"]
+    import re
+
+    assert "cut-off 1.00 Hz" not in detail, detail
+    assert float(re.search(r"speed noise ([0-9.]+) km/h", detail).group(1)) == pytest.approx(0.5, abs=0.05), detail
+    clean = {e.rule: e.detail for e in clean_trip(make_trip(n, rate_hz, speed_kmh=truth)).events}["speed_lowpass"]
+    assert "cut-off 1.00 Hz" in clean, clean  # a clean signal keeps the driving's full bandwidth
