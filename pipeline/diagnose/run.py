@@ -91,6 +91,13 @@ def _load(db_path: Path):
         samples = con.sql(SAMPLE_QUERY).pl()
         trips = con.sql("select vehicle_id, trip_id, has_battery_data, energy_kwh_measured from trips order by vehicle_id, trip_id").pl()
         params = con.sql("select vehicle_id, parameter, value, source from vehicle_parameters").pl() if _has_table(con, "vehicle_parameters") else pl.DataFrame()
+        # fit's own baseline predictions (out of fold): the report's baseline is the one SQL users see
+        stored = (
+            con.sql("select vehicle_id, trip_id, energy_kwh_predicted from trip_predictions where model = 'baseline'").pl()
+            if _has_table(con, "trip_predictions")
+            else pl.DataFrame(schema={"vehicle_id": pl.String, "trip_id": pl.String, "energy_kwh_predicted": pl.Float64})
+        )
+        trips = trips.join(stored.rename({"energy_kwh_predicted": "baseline_kwh_stored"}), on=["vehicle_id", "trip_id"], how="left", maintain_order="left")
     finally:
         con.close()
     return samples, trips, params
@@ -359,9 +366,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     n_fitted_trips = int((fold_t >= 0).sum())
     current = list(base_groups)
     sc_folds = sel.score(current, blocks, "folds", n_trips)
-    baseline_metrics = metrics(sel.heldout_predictions([], blocks, "folds"))
+    empty_metrics = metrics(sel.heldout_predictions([], blocks, "folds"))
     base_model_metrics = metrics(sc_folds.pred)
-    log.info("empty model %s, base model %s", baseline_metrics, base_model_metrics)
+    # The baseline as stored by `fit` (trip_predictions, model 'baseline', out of fold), so the
+    # report's "before" is the figure anyone can check with SQL; its power RMSE is the plain
+    # baseline's on 10 s means (the stored rows hold trip energies only).
+    e_stored = np.array([r if r is not None else np.nan for r in trips["baseline_kwh_stored"].to_list()])
+    use_b = (fold_t >= 0) & np.isfinite(e_meas) & (np.abs(e_meas) > 1e-6)
+    if use_b.any() and np.isfinite(e_stored[use_b]).all():
+        baseline_metrics = {"trip_energy_mape_pct": round(float(np.mean(np.abs(e_stored[use_b] / e_meas[use_b] - 1.0)) * 100.0), 3), "power_rmse_w": empty_metrics["power_rmse_w"]}
+    else:
+        e_stored, baseline_metrics = None, empty_metrics
+    log.info("stored baseline %s, empty model %s, base model %s", baseline_metrics, empty_metrics, base_model_metrics)
     findings: list[Finding] = []
     accepted: list[tuple] = []  # (term, threshold, group)
     remaining = list(TERMS)
@@ -444,6 +460,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 changed = True
                 break
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
+    # Before and after of each surviving finding, in rank order, once the backward pass has
+    # settled the set: a term it dropped must not stay in the numbers of those ranked after it
+    # (a finding's after is the fit with it and every finding above it; the last one's is the final).
+    prefix = [gg for gg in current if gg.name.startswith("base:")]
+    for i, item in enumerate(accepted):
+        before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
+        prefix = [*prefix, item[2]]
+        accepted[i] = (*item[:7], before_i, metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred))
 
     # final coefficients on every battery block
     rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
@@ -573,10 +597,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # only exists to judge candidates fairly, not to change the prediction.
         if fold_t[i] >= 0:
             pred_b = float(e_base_fit[i])
-            pred_d = float(e_base_fit[i] + e_oof[i]) if findings else pred_b
+            pred_d = float(e_base_fit[i] + e_oof[i])
         else:
             pred_b = float(e_base[i])
-            pred_d = float(e_base[i] + e_full[i]) if findings else pred_b
+            pred_d = float(e_base[i] + e_full[i])
+        if not findings:  # nothing added: the diagnosed model is the stored baseline itself
+            pred_d = float(e_stored[i]) if e_stored is not None and np.isfinite(e_stored[i]) else pred_b
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "diagnosed", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_d, "heldout": True})
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "baseline", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_b, "heldout": True})
 

@@ -192,3 +192,29 @@ def test_identified_efficiency_does_not_double_count(concealed):
     print(f"rolling_speed seed 2, trips without battery data: MAPE {before:.2f} % -> {after:.2f} %")
     assert after <= 0.4 * before
     assert after <= 2.5
+
+
+def _mape(frame: pl.DataFrame) -> float:
+    return float(((frame["energy_kwh_predicted"] / frame["energy_kwh_measured"] - 1).abs() * 100).mean())
+
+
+@pytest.mark.parametrize("conceal", [("regen_low_speed_cutoff", "auxiliary_load"), ()])
+def test_report_numbers_are_the_ones_sql_gives(concealed, conceal):
+    """The report's baseline is fit's stored baseline and its final the stored diagnosed rows, on
+    the trips held out; each finding starts where the one above it ended (found by an outside
+    trial: a term the backward pass dropped stayed in the next finding's numbers, and the
+    baseline was the diagnosis's own re-fit rather than the one in trip_predictions)."""
+    case = concealed(conceal)
+    rep = case.report
+    stored = run_query(case.db, "select energy_kwh_measured, energy_kwh_predicted from trip_predictions where model = 'baseline' and heldout and energy_kwh_measured is not null")
+    diagnosed = pl.DataFrame(case.diagnosis.trip_rows).filter((pl.col("model") == "diagnosed") & pl.col("energy_kwh_measured").is_not_null())
+    assert rep["baseline"]["trip_energy_mape_pct"] == pytest.approx(_mape(stored), abs=2e-3)
+    assert rep["final"]["trip_energy_mape_pct"] == pytest.approx(_mape(diagnosed), abs=2e-3)
+    f = rep["findings"]
+    assert bool(f) == bool(conceal)
+    if f:
+        assert f[0]["heldout_before"] == rep["baseline"] and f[-1]["heldout_after"] == rep["final"]
+        for above, below in zip(f, f[1:]):
+            assert below["heldout_before"] == above["heldout_after"]
+    else:
+        assert rep["final"] == rep["baseline"]
