@@ -552,6 +552,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
         if alternatives:
             explanation += f"; the data cannot tell it apart from {', '.join(alternatives)}, which explains the residual almost as well"
+        # Accepted on the held-out power fit; say so where the trip energies do not follow.
+        if after_m["trip_energy_mape_pct"] > before_m["trip_energy_mape_pct"] + 0.05:
+            explanation += (
+                f"; it improves the held-out power fit (RMSE {before_m['power_rmse_w']:.0f} -> {after_m['power_rmse_w']:.0f} W)"
+                f" but not the trip energies (MAPE {before_m['trip_energy_mape_pct']:.2f} -> {after_m['trip_energy_mape_pct']:.2f} %)"
+            )
         findings.append(
             Finding(
                 effect=term.effect, rank=rank, explanation=explanation, parameters=_round(params_), intervals=intervals if not term.per_trip else {},
