@@ -153,6 +153,32 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     return out, event
 
 
+def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+    """The sample times low-passed like the speed [s], for differentiating the filtered speed.
+
+    The speed filter works on the sample index, so it takes out the part of a jittered
+    signal that is due to the jitter: the filtered speed follows the *regular* time base.
+    Differentiated against the raw, jittered times, its every step is off by the jitter
+    over the period (12 ms at 10 Hz: 8.5 % of each central difference), and near zero wheel
+    power, when coasting, that noise crosses the drive / regen kink and becomes energy
+    (+1 % of trip energy on an outside 10 Hz fleet). The same zero-phase filter on the
+    times gives that regular base; a regular base, or a ramp, passes unchanged.
+    """
+    t = np.asarray(t_s, dtype=float)
+    fc = lowpass_cutoff_hz(sample_rate_hz)
+    sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
+    zi = _sosfilt_zi_cached(FILTER_ORDER, fc, sample_rate_hz)
+    out = t.copy()
+    for a, b in _segments(segment_id):
+        n = b - a
+        if n < 8:
+            continue
+        smooth = _sosfiltfilt_odd(sos, zi, t[a:b], min(3 * (2 * len(sos) + 1), n - 1))
+        if np.all(np.diff(smooth) > 0):  # else (steps near zero, irregular logging) the raw times stand
+            out[a:b] = smooth
+    return out
+
+
 def _butter_lowpass_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:
     """``scipy.signal.butter`` low-pass sections, designed once per (order, cut-off, rate).
 
@@ -201,4 +227,4 @@ def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:
 
 
 segments = _segments
-__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "segments", "runs"]
+__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]

@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 
 FOLDS = 5
 MAX_FINDINGS = 6
+EVIDENCE_FACTOR = 10.0  # p-values within this factor of the round's smallest count as equally strong evidence
+MAX_P_WITH_NULLS = 0.05  # signed-rank p up to which a candidate may still pass by beating fresh nulls
 FEW_TRIPS = 10  # below this many acting trips the null decides (and a near miss is listed whatever its p)
 PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # ... and the least it must explain: on a handful of trips a few mis-modelled hard brakes can
@@ -366,6 +368,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     n_fitted_trips = int((fold_t >= 0).sum())
     current = list(base_groups)
     sc_folds = sel.score(current, blocks, "folds", n_trips)
+    # The grade scale stays only where it earns its place on held-out trips: on clean logs the
+    # slopes are hardly flattened, and a scale fitted anyway moved hilly trips by 2-6 % (an
+    # outside 10 Hz fleet without noise: baseline MAPE 0.29 %, with the scale 1.11 %).
+    no_scale = [gg for gg in current if gg.name != "base:grade_scale"]
+    sc_no_scale = sel.score(no_scale, blocks, "folds", n_trips)
+    if sel.gain_pct(sc_no_scale, sc_folds) < sel.MIN_MARGIN_PCT or metrics(sc_folds.pred)["trip_energy_mape_pct"] > metrics(sc_no_scale.pred)["trip_energy_mape_pct"]:
+        log.info("grade scale left out: held-out gain %.2f %%", sel.gain_pct(sc_no_scale, sc_folds))
+        current, sc_folds = no_scale, sc_no_scale
     empty_metrics = metrics(sel.heldout_predictions([], blocks, "folds"))
     base_model_metrics = metrics(sc_folds.pred)
     # The baseline as stored by `fit` (trip_predictions, model 'baseline', out of fold), so the
@@ -417,7 +427,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term, th, grp, after, gain, gain_null, pval = r
             if gain <= best_gain:
                 break
-            if r in eligible or n_active_trips[term.effect] >= FEW_TRIPS or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
+            # A candidate on many trips whose signed-rank p falls short of MAX_P but not of
+            # MAX_P_WITH_NULLS must pass the same test of fresh nulls (an outside simulator's
+            # air density: 15 fast trips, gain 2.4 % against a null of -0.2 %, p 0.015-0.027).
+            short_of_p = pval < MAX_P_WITH_NULLS
+            if r in eligible or (n_active_trips[term.effect] >= FEW_TRIPS and not short_of_p) or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
                 continue
             scheme, before = judged_against(term)
             nulls = [gain_null]
@@ -425,16 +439,22 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 nulls.append(sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips)))  # stops at the first null it fails to beat
             log.info("%-24s on %d trips: best of %d nulls %.2f %%", term.effect, n_active_trips[term.effect], len(nulls), max(nulls))
             if sel.accepted(gain, max(nulls), 0.0, per_trip=term.per_trip):
-                results[k] = (term, th, grp, after, gain, max(nulls), 1.0 / (len(nulls) + 1))
+                p_perm = 1.0 / (len(nulls) + 1)
+                # reported: the permutation p, or the signed-rank p where that was the weaker
+                results[k] = (term, th, grp, after, gain, max(nulls), max(p_perm, pval) if n_active_trips[term.effect] >= FEW_TRIPS else p_perm)
                 eligible.append(results[k])
                 break
         if not eligible:
             break
-        # Eligible means it beats its own null. Among those the strongest evidence goes first (p over
-        # trips), then the larger gain over null: ranked by gain over null alone, a rolling-surface
-        # term took part of a powertrain loss first (matrix, seed 2). The p-value saturates with the
-        # number of trips, so near-equal p's fall back to the gain.
-        eligible.sort(key=lambda r: (r[6], -(r[4] - max(r[5], 0.0))))
+        # Eligible means it beats its own null. Among those, the ones whose evidence (p over trips)
+        # is within EVIDENCE_FACTOR of the strongest count as equally sure, and of them the one
+        # that explains most (gain over its null) goes first. By p alone, a regen cutoff acting on
+        # every trip (p 1.9e-7) led a heater that explained twice as much but acts only outside
+        # the comfort band (p 8.3e-7; an outside fleet), and p saturates at 2^-n on n trips; by
+        # gain over null alone, a rolling-surface term took part of a powertrain loss first
+        # (matrix, seed 2).
+        p_best = min(r[6] for r in eligible)
+        eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
         before_m = metrics(sel.score(current, blocks, _scheme(current), n_trips).pred)
@@ -460,6 +480,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 changed = True
                 break
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
+    # Rank = explains most: by what the final model loses on held-out trips without the term,
+    # not by the order the greedy search took them in (a rolling-surface term accepted before
+    # the powertrain loss it partly stood in for would otherwise stay first: matrix, seed 2).
+    if len(accepted) > 1:
+        full = sel.score(current, blocks, _scheme(current), n_trips)
+        def loss_without(item):
+            without = [gg for gg in current if gg is not item[2]]
+            return sel.gain_pct(sel.score(without, blocks, _scheme(current), n_trips), full)
+        accepted.sort(key=loss_without, reverse=True)
     # Before and after of each surviving finding, in rank order, once the backward pass has
     # settled the set: a term it dropped must not stay in the numbers of those ranked after it
     # (a finding's after is the fit with it and every finding above it; the last one's is the final).

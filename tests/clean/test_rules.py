@@ -218,3 +218,25 @@ def test_cutoff_adapts_to_the_measured_speed_noise(rate_hz):
     assert float(re.search(r"speed noise ([0-9.]+) km/h", detail).group(1)) == pytest.approx(0.5, abs=0.05), detail
     clean = {e.rule: e.detail for e in clean_trip(make_trip(n, rate_hz, speed_kmh=truth)).events}["speed_lowpass"]
     assert "cut-off 1.00 Hz" in clean, clean  # a clean signal keeps the driving's full bandwidth
+
+
+def test_timestamp_jitter_does_not_become_acceleration_noise():
+    """Samples taken at jittered times (12 ms sd at 10 Hz): the speed filter works on the sample
+    index, so the acceleration must be taken against a time base filtered the same way; against
+    the raw times every central difference was off by about 8.5 % (an outside 10 Hz fleet: +1 %
+    of trip energy through the drive / regen kink while coasting)."""
+    import datetime as dt
+
+    from tests.factory import T0
+
+    rate_hz, n = 10.0, 6000
+    rng = np.random.default_rng(6)
+    t = np.sort(np.arange(n) / rate_hz + rng.normal(0, 0.012, n))
+    truth_kmh = 50 + 20 * np.sin(t / 60.0) + 8 * np.sin(t / 7.0)
+    trip = make_trip(n, rate_hz, speed_kmh=truth_kmh, timestamp=[T0 + dt.timedelta(seconds=float(x)) for x in t])
+    f = clean_trip(trip).frame
+    elapsed = f["elapsed_s"].to_numpy()
+    a_true = (20 / 60.0 * np.cos(elapsed / 60.0) + 8 / 7.0 * np.cos(elapsed / 7.0)) / 3.6
+    inner = slice(100, n - 100)
+    err = f["accel_mps2"].to_numpy()[inner] - a_true[inner]
+    assert np.std(err) < 0.01, np.std(err)  # m/s^2; against the raw times: 0.03

@@ -110,6 +110,11 @@ def test_payload_per_trip_estimates_follow_truth(concealed):
 def test_two_effects_both_found(concealed):
     case = concealed(("regen_low_speed_cutoff", "auxiliary_load"))
     assert {"regen_low_speed_cutoff", "auxiliary_load"} <= set(case.names)
+    # rank 1 explains most: the heater (by p alone the cutoff, acting on every trip, led)
+    assert case.names[0] == "auxiliary_load", case.names
+    f = case.report["findings"]
+    cut = [x["heldout_before"]["trip_energy_mape_pct"] - x["heldout_after"]["trip_energy_mape_pct"] for x in f]
+    assert cut[0] >= max(cut[1:]), cut
 
 
 def test_report_follows_the_contract(concealed):
