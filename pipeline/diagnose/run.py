@@ -579,6 +579,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             at_bound = [f"{n} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
+        else:
+            # the same for a per-trip unknown, counted over the trips it was fitted on
+            k = len(term.names)
+            per = c.reshape(-1, k) if c.size % k == 0 else np.zeros((0, k))
+            caps = [b_ for (lo_b, hi_b) in term.bounds for b_ in (lo_b, hi_b) if b_ != 0.0]
+            n_cap = int(np.any([np.isclose(per, b_, rtol=1e-6, atol=1e-9) for b_ in caps], axis=0).any(axis=1).sum()) if caps and per.size else 0
+            if n_cap:
+                explanation += f"; on {n_cap} of {per.shape[0]} trips an estimate sits at the term's bound ({', '.join(f'{b_:g}' for b_ in sorted(set(caps)))}): the term may be standing in for something else there"
         if alternatives:
             explanation += f"; the data cannot tell it apart from {', '.join(alternatives)}, which explains the residual almost as well"
         # Accepted on the held-out power fit; say so where the trip energies do not follow.

@@ -332,7 +332,10 @@ TERMS: tuple[Term, ...] = (
         explanation=lambda p: "trips carry payload the log does not state: every mass-proportional term (rolling, grade, acceleration) is larger than the curb mass gives",
     ),
     Term(
-        "wind", _wind, ("wind_along_north_ms", "wind_along_east_ms"), ((-20.0, 20.0), (-20.0, 20.0)), "trip", "trip", per_trip=True,
+        # A trip's mean wind near the ground rarely passes 10 m/s in either component (a fresh
+        # breeze at 10 m height is 8-11 m/s, and it is weaker at a car's height): per-trip "winds"
+        # of 15-19 m/s, all one way, are a road-load error the term would otherwise take (BMW i3).
+        "wind", _wind, ("wind_along_north_ms", "wind_along_east_ms"), ((-10.0, 10.0), (-10.0, 10.0)), "trip", "trip", per_trip=True,
         active=lambda st, _: st.v > 8.0,
         # a prevailing wind belongs to the region and season, not the vehicle, and a vehicle's few
         # trips give a noisy mean of it
