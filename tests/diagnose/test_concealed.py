@@ -219,7 +219,7 @@ def test_report_numbers_are_the_ones_sql_gives(concealed, conceal):
     assert bool(f) == bool(conceal)
     if f:
         assert f[0]["heldout_before"] == rep["baseline"] and f[-1]["heldout_after"] == rep["final"]
-        for above, below in zip(f, f[1:]):
+        for above, below in zip(f, f[1:], strict=False):
             assert below["heldout_before"] == above["heldout_after"]
     else:
         assert rep["final"] == rep["baseline"]
