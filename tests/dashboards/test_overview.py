@@ -145,11 +145,16 @@ def test_overview_in_a_real_browser(dash_duo, fleet_db):
     assert dash_duo.find_elements("#overview-vehicles .main-svg")
     # the style filter: calm trips only (fleet PKE terciles of 8 trips: fewer than 4 of this vehicle's)
     dash_duo.select_dcc_dropdown("#overview-style", index=1)
-    dash_duo.wait_for_text_to_equal(
-        "#overview-table-note",
-        f"{len(dash_duo.find_elements('#overview-table tbody tr')) - 1} trips, newest first",
-        timeout=20,
-    )
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    def settled(_driver):
+        # the note and the table both updated, and they agree (read together: the row count
+        # taken once, before the callback ran, raced with it)
+        rows = len(dash_duo.find_elements("#overview-table tbody tr")) - 1
+        note = dash_duo.find_element("#overview-table-note").text
+        return rows < 4 and note == f"{rows} trips, newest first"
+
+    WebDriverWait(dash_duo.driver, 20).until(settled)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "overview.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]
