@@ -38,7 +38,6 @@ log = logging.getLogger(__name__)
 FOLDS = 5
 MAX_FINDINGS = 6
 EVIDENCE_FACTOR = 10.0  # p-values within this factor of the round's smallest count as equally strong evidence
-MAX_P_WITH_NULLS = 0.05  # signed-rank p up to which a candidate may still pass by beating fresh nulls
 FEW_TRIPS = 10  # below this many acting trips the null decides (and a near miss is listed whatever its p)
 PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # ... and the least it must explain: on a handful of trips a few mis-modelled hard brakes can
@@ -427,11 +426,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term, th, grp, after, gain, gain_null, pval = r
             if gain <= best_gain:
                 break
-            # A candidate on many trips whose signed-rank p falls short of MAX_P but not of
-            # MAX_P_WITH_NULLS must pass the same test of fresh nulls (an outside simulator's
-            # air density: 15 fast trips, gain 2.4 % against a null of -0.2 %, p 0.015-0.027).
-            short_of_p = pval < MAX_P_WITH_NULLS
-            if r in eligible or (n_active_trips[term.effect] >= FEW_TRIPS and not short_of_p) or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
+            # (Letting a candidate on many trips with 0.01 <= p < 0.05 pass by the same test of
+            # fresh nulls was tried: it took an outside fleet's air density, but also a spurious
+            # payload and regen power cap beside a 10 Hz heater, and was not kept.)
+            if r in eligible or n_active_trips[term.effect] >= FEW_TRIPS or n_fitted_trips < FEW_TRIPS or gain < FEW_TRIPS_MIN_GAIN_PCT or not sel.accepted(gain, gain_null, 0.0, per_trip=term.per_trip):
                 continue
             scheme, before = judged_against(term)
             nulls = [gain_null]
@@ -439,9 +437,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 nulls.append(sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips)))  # stops at the first null it fails to beat
             log.info("%-24s on %d trips: best of %d nulls %.2f %%", term.effect, n_active_trips[term.effect], len(nulls), max(nulls))
             if sel.accepted(gain, max(nulls), 0.0, per_trip=term.per_trip):
-                p_perm = 1.0 / (len(nulls) + 1)
-                # reported: the permutation p, or the signed-rank p where that was the weaker
-                results[k] = (term, th, grp, after, gain, max(nulls), max(p_perm, pval) if n_active_trips[term.effect] >= FEW_TRIPS else p_perm)
+                results[k] = (term, th, grp, after, gain, max(nulls), 1.0 / (len(nulls) + 1))
                 eligible.append(results[k])
                 break
         if not eligible:
