@@ -153,12 +153,6 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     return out, event
 
 
-TIME_JITTER_MIN_FRACTION = 0.05
-"""Sample-step jitter (robust sd over the median step) from which the time base is smoothed: our own
-simulator's 3 % (2.4 % sd) is left alone, where smoothing it gave a spurious 59 kW regen cap at
-10 Hz; an outside fleet's 12 ms at 10 Hz (17 % sd) is smoothed."""
-
-
 def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> np.ndarray:
     """The sample times low-passed like the speed [s], for differentiating the filtered speed.
 
@@ -179,10 +173,6 @@ def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: 
         n = b - a
         if n < 8:
             continue
-        steps = np.diff(t[a:b])
-        med = float(np.median(steps))
-        if med <= 0 or 1.4826 * float(np.median(np.abs(steps - med))) < TIME_JITTER_MIN_FRACTION * med:
-            continue  # regular enough: the raw times stand (smoothing them only blurs real steps)
         smooth = _sosfiltfilt_odd(sos, zi, t[a:b], min(3 * (2 * len(sos) + 1), n - 1))
         if np.all(np.diff(smooth) > 0):  # else (steps near zero, irregular logging) the raw times stand
             out[a:b] = smooth
