@@ -28,7 +28,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -80,9 +80,9 @@ class FileTask:
     digest: str
 
 
-def ordered_map(fn, tasks: Iterable, config: ExecutorConfig, *args) -> Iterator:
+def ordered_map(fn, tasks: Sequence, config: ExecutorConfig, *args) -> Iterator:
     """``fn(task, *args)`` for every task, yielded in task order, at most 2 x workers in flight."""
-    config = config.resolved(len(tasks) if isinstance(tasks, list | tuple) else AUTO_MIN_FILES)
+    config = config.resolved(len(tasks))
     if config.kind == "local":
         for task in tasks:
             yield fn(task, *args)

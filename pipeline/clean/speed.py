@@ -130,17 +130,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     v = np.asarray(speed_kmh, dtype=float) / 3.6
     noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
     fc = lowpass_cutoff_hz(sample_rate_hz, noise)
-    sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
-    zi = _sosfilt_zi_cached(FILTER_ORDER, fc, sample_rate_hz)
-    out = v.copy()
-    n_filtered = 0
-    for a, b in _segments(segment_id):
-        n = b - a
-        padlen = min(3 * (2 * len(sos) + 1), n - 1)
-        if n < 8:
-            continue  # too short to filter meaningfully; kept as logged
-        out[a:b] = _sosfiltfilt_odd(sos, zi, v[a:b], padlen)
-        n_filtered += n
+    out, n_filtered = _lowpass_by_segment(v, segment_id, fc, sample_rate_hz)
     out = np.clip(out, 0.0, None)
     event = CleaningEvent(
         "speed_lowpass",
@@ -165,18 +155,29 @@ def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: 
     times gives that regular base; a regular base, or a ramp, passes unchanged.
     """
     t = np.asarray(t_s, dtype=float)
-    fc = lowpass_cutoff_hz(sample_rate_hz)
-    sos = _butter_lowpass_sos(FILTER_ORDER, fc, sample_rate_hz)
-    zi = _sosfilt_zi_cached(FILTER_ORDER, fc, sample_rate_hz)
-    out = t.copy()
+    out, _ = _lowpass_by_segment(t, segment_id, lowpass_cutoff_hz(sample_rate_hz), sample_rate_hz)
+    for a, b in _segments(segment_id):
+        if not np.all(np.diff(out[a:b]) > 0):  # steps near zero, irregular logging: the raw times stand
+            out[a:b] = t[a:b]
+    return out
+
+
+def _lowpass_by_segment(x: np.ndarray, segment_id: np.ndarray, cutoff_hz: float, sample_rate_hz: float) -> tuple[np.ndarray, int]:
+    """Zero-phase Butterworth low-pass of ``x`` on each segment; (filtered copy, samples filtered).
+
+    A segment under 8 samples is too short to filter meaningfully and is kept as it is.
+    """
+    sos = _butter_lowpass_sos(FILTER_ORDER, cutoff_hz, sample_rate_hz)
+    zi = _sosfilt_zi_cached(FILTER_ORDER, cutoff_hz, sample_rate_hz)
+    out = x.copy()
+    n_filtered = 0
     for a, b in _segments(segment_id):
         n = b - a
         if n < 8:
             continue
-        smooth = _sosfiltfilt_odd(sos, zi, t[a:b], min(3 * (2 * len(sos) + 1), n - 1))
-        if np.all(np.diff(smooth) > 0):  # else (steps near zero, irregular logging) the raw times stand
-            out[a:b] = smooth
-    return out
+        out[a:b] = _sosfiltfilt_odd(sos, zi, x[a:b], min(3 * (2 * len(sos) + 1), n - 1))
+        n_filtered += n
+    return out, n_filtered
 
 
 def _butter_lowpass_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> np.ndarray:

@@ -321,8 +321,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             if (h + 6.0) in grid2 and sses2[grid2.index(h + 6.0)] <= min(sses2) * (1.0 + 3.84 * deff2 / max(rows.size - k2, 1)):
                 c = h + 6.0
             if c == h + 6.0:  # nothing moved: the first profile stands
-                grid, sses, best = list(term.grid), first, (h, c)
-                k = sum(gg.X.shape[1] for gg in (*current, grp_c))
+                grid, sses, best, k = list(term.grid), first, (h, c), k2
             else:
                 grid = [t for t in term.grid if t < c]
                 sses, k = profile_over(term, current, [(t, c) for t in grid], rows)
@@ -372,11 +371,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # outside 10 Hz fleet without noise: baseline MAPE 0.29 %, with the scale 1.11 %).
     no_scale = [gg for gg in current if gg.name != "base:grade_scale"]
     sc_no_scale = sel.score(no_scale, blocks, "folds", n_trips)
-    if sel.gain_pct(sc_no_scale, sc_folds) < sel.MIN_MARGIN_PCT or metrics(sc_folds.pred)["trip_energy_mape_pct"] > metrics(sc_no_scale.pred)["trip_energy_mape_pct"]:
+    base_model_metrics, no_scale_metrics = metrics(sc_folds.pred), metrics(sc_no_scale.pred)
+    if sel.gain_pct(sc_no_scale, sc_folds) < sel.MIN_MARGIN_PCT or base_model_metrics["trip_energy_mape_pct"] > no_scale_metrics["trip_energy_mape_pct"]:
         log.info("grade scale left out: held-out gain %.2f %%", sel.gain_pct(sc_no_scale, sc_folds))
-        current, sc_folds = no_scale, sc_no_scale
+        current, sc_folds, base_model_metrics = no_scale, sc_no_scale, no_scale_metrics
     empty_metrics = metrics(sel.heldout_predictions([], blocks, "folds"))
-    base_model_metrics = metrics(sc_folds.pred)
     # The baseline as stored by `fit` (trip_predictions, model 'baseline', out of fold), so the
     # report's "before" is the figure anyone can check with SQL; its power RMSE is the plain
     # baseline's on 10 s means (the stored rows hold trip energies only).
@@ -388,7 +387,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         e_stored, baseline_metrics = None, empty_metrics
     log.info("stored baseline %s, empty model %s, base model %s", baseline_metrics, empty_metrics, base_model_metrics)
     findings: list[Finding] = []
-    accepted: list[tuple] = []  # (term, threshold, group)
+    accepted: list[tuple] = []  # (term, threshold, group, gain, null gain, p, alternatives, before, after)
     remaining = list(TERMS)
     results, eligible, n_active_trips = [], [], {}
     def judged_against(term):
@@ -453,11 +452,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
-        before_m = metrics(sel.score(current, blocks, _scheme(current), n_trips).pred)
         current = [*current, grp]
         sc_folds = sel.score(current, blocks, "folds", n_trips)
-        after_m = metrics(sel.score(current, blocks, _scheme(current), n_trips).pred)
-        accepted.append((term, th, grp, gain, gain_null, pval, alternatives, before_m, after_m))
+        # (before / after are filled in rank order once the set is settled, below)
+        accepted.append((term, th, grp, gain, gain_null, pval, alternatives, None, None))
         remaining = [t for t in remaining if t.effect != term.effect]
 
     # backward pass: drop a term the others made redundant
@@ -480,10 +478,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # not by the order the greedy search took them in (a rolling-surface term accepted before
     # the powertrain loss it partly stood in for would otherwise stay first: matrix, seed 2).
     if len(accepted) > 1:
-        full = sel.score(current, blocks, _scheme(current), n_trips)
         def loss_without(item):
             without = [gg for gg in current if gg is not item[2]]
-            return sel.gain_pct(sel.score(without, blocks, _scheme(current), n_trips), full)
+            return sel.gain_pct(sel.score(without, blocks, _scheme(current), n_trips), sc_folds)
         accepted.sort(key=loss_without, reverse=True)
     # Before and after of each surviving finding, in rank order, once the backward pass has
     # settled the set: a term it dropped must not stay in the numbers of those ranked after it
