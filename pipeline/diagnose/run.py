@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from pipeline.derive.soc import dequantised_soc_by_trip
 from pipeline.diagnose import select as sel
 from pipeline.diagnose.terms import CONFUSABLE, TERMS, State
 from pipeline.models.baseline import PARAMETER_NAMES, VehicleParameters, baseline_wheel_power_w
@@ -170,7 +171,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         wheel[m] = baseline_wheel_power_w(v[m], a[m], g[m], p)
         base[m] = battery_power_from_wheel_w(wheel[m], p.drivetrain_efficiency, p.regen_efficiency, p.auxiliary_power_w)
     st = State(
-        v=v, a=a, grade_pct=g, temp_c=num("ambient_temp_c"), soc_pct=num("soc_pct"), heading_deg=num("heading_deg"),
+        v=v, a=a, grade_pct=g, temp_c=num("ambient_temp_c"), soc_pct=dequantised_soc_by_trip(num("elapsed_s"), num("soc_pct"), trip_s), heading_deg=num("heading_deg"),
         surface=samples["road_surface"].fill_null("").to_numpy().astype(str), condition=samples["road_condition"].fill_null("").to_numpy().astype(str),
         mass_kg=pv["mass_kg"], cr=pv["rolling_coefficient"], cda_m2=pv["drag_area_m2"], eta_drive=pv["drivetrain_efficiency"], eta_regen=pv["regen_efficiency"],
         wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"),
