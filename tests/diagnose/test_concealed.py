@@ -147,6 +147,37 @@ def test_wind_per_trip_headwind_follows_truth(concealed):
     assert np.median(np.abs(g - w)) < 0.5  # m/s; true headwinds spread about 1.4 m/s (sd) on this fleet
 
 
+def test_gale_winds_are_held_at_the_bound_and_flagged(concealed):
+    """Winds of up to 25 m/s: the per-trip estimate stops at the term's 10 m/s per component and says so.
+
+    A trip's mean wind near the ground rarely passes 10 m/s; an estimate at the bound
+    means the term may be standing in for something else (terms.py, the BMW i3's
+    seasonal road-load error), and the report must say so rather than print it as weather.
+    """
+    from pipeline.simulate.effects import Wind, headwind_mps
+
+    gale = Wind(name="wind", trip_seed=11, max_wind_speed_mps=25.0, reference="001 eq. (4)")
+    case = concealed((), seed=1, effects=(gale,))
+    assert case.names[0] == "wind"
+    f = case.finding("wind")
+    got = f["parameters"]["headwind_ms_by_trip"]
+    # the key lists concealed effects only: the true mean headwind as the key defines it
+    truth = pl.read_parquet(case.sim.truth_dir / "truth_samples.parquet").filter(pl.col("true_speed_mps") > 0.5)
+    want = {}
+    for (vid, tid), part in truth.group_by("vehicle_id", "trip_id"):
+        speed, from_deg = gale.trip_wind(f"{vid}/{tid}")
+        want[f"{vid}/{tid}"] = float(np.mean(headwind_mps(part["true_heading_deg"].to_numpy(), speed, from_deg)))
+    common = sorted(set(got) & set(want))
+    g = np.array([got[k] for k in common])
+    w = np.array([want[k] for k in common])
+    assert len(common) >= 20 and np.abs(w).max() > 10.0  # the fleet does hold gales (means over winding routes)
+    assert np.abs(g).max() <= 10.0 * np.sqrt(2.0) + 1e-6  # two components, each within +-10 m/s
+    assert np.corrcoef(g, w)[0, 1] > 0.8
+    calm = np.abs(w) < 6.0
+    assert np.median(np.abs(g[calm] - w[calm])) < 1.0  # the bound leaves moderate winds alone
+    assert "sits at the term's bound (-10, 10)" in f["explanation"]
+
+
 def test_air_density_named_with_its_altitude(concealed):
     """rho = p / (R T) at the road's altitude: the fleet drives at about 500 m, where the air is
     6 % thinner than the baseline's 1.20 kg/m3 even at 20 degC; the key states rho at 500 m."""
