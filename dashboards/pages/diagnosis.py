@@ -77,7 +77,8 @@ def parameter_lines(parameters: dict, intervals: dict) -> list[str]:
         elif isinstance(value, dict):
             nums = [v for v in value.values() if isinstance(v, (int, float))]
             span = f", {_num(min(nums))} to {_num(max(nums))}" if nums else ""
-            lines.append(f"{name}: {len(value)} trips{span}")
+            unit = "vehicles" if name.endswith("_by_vehicle") else "trips"
+            lines.append(f"{name}: {len(value)} {unit}{span}")
         else:
             line = f"{name} = {_num(value)}"
             ci = intervals.get(name)

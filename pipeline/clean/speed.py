@@ -125,11 +125,16 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
     return v, repaired, events
 
 
+def speed_cutoff_hz(speed_mps: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[float, float]:
+    """(cut-off [Hz], measured speed noise sd [m/s]) of a trip's speed filter (``lowpass_cutoff_hz``)."""
+    noise = speed_noise_sd_mps(np.asarray(speed_mps, float), segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
+    return lowpass_cutoff_hz(sample_rate_hz, noise), noise
+
+
 def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent]:
     """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0."""
     v = np.asarray(speed_kmh, dtype=float) / 3.6
-    noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
-    fc = lowpass_cutoff_hz(sample_rate_hz, noise)
+    fc, noise = speed_cutoff_hz(v, segment_id, sample_rate_hz)
     out, n_filtered = _lowpass_by_segment(v, segment_id, fc, sample_rate_hz)
     out = np.clip(out, 0.0, None)
     event = CleaningEvent(
@@ -143,7 +148,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     return out, event
 
 
-def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> np.ndarray:
+def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, cutoff_hz: float | None = None) -> np.ndarray:
     """The sample times low-passed like the speed [s], for differentiating the filtered speed.
 
     The speed filter works on the sample index, so it takes out the part of a jittered
@@ -153,9 +158,14 @@ def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: 
     power, when coasting, that noise crosses the drive / regen kink and becomes energy
     (+1 % of trip energy on an outside 10 Hz fleet). The same zero-phase filter on the
     times gives that regular base; a regular base, or a ramp, passes unchanged.
+
+    ``cutoff_hz`` is the speed's own (``speed_cutoff_hz``): a time base filtered wider
+    than the speed keeps jitter the speed no longer has (at 10 Hz the speed of a noisy
+    log is cut at 0.35 Hz, the default here is 1 Hz).
     """
     t = np.asarray(t_s, dtype=float)
-    out, _ = _lowpass_by_segment(t, segment_id, lowpass_cutoff_hz(sample_rate_hz), sample_rate_hz)
+    fc = lowpass_cutoff_hz(sample_rate_hz) if cutoff_hz is None else cutoff_hz
+    out, _ = _lowpass_by_segment(t, segment_id, fc, sample_rate_hz)
     for a, b in _segments(segment_id):
         if not np.all(np.diff(out[a:b]) > 0):  # steps near zero, irregular logging: the raw times stand
             out[a:b] = t[a:b]
@@ -228,4 +238,4 @@ def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:
 
 
 segments = _segments
-__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]
+__all__ = ["repair_speed", "lowpass_speed_mps", "speed_cutoff_hz", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]

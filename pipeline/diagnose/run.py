@@ -39,7 +39,12 @@ log = logging.getLogger(__name__)
 FOLDS = 5
 MAX_FINDINGS = 6
 EVIDENCE_FACTOR = 10.0  # p-values within this factor of the round's smallest count as equally strong evidence
-FEW_TRIPS = 10  # below this many acting trips the null decides (and a near miss is listed whatever its p)
+# Below this many acting trips the null decides (and a near miss is listed whatever its p):
+# where a one-sided signed-rank test cannot reach MAX_P even with every trip improved,
+# 2^-n >= MAX_P, i.e. n <= 6. With 10 here, a 59 kW regen cap beside a 10 Hz heater, on 9
+# trips at a signed-rank p of 0.064 (inconsistent over the trips that could decide), passed
+# by beating 49 nulls.
+FEW_TRIPS = int(np.ceil(np.log2(1.0 / sel.MAX_P)))
 PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # ... and the least it must explain: on a handful of trips a few mis-modelled hard brakes can
 # beat every null by a fraction of a percent (seen: a 90 kW regen cap taking 0.3 % of an
@@ -696,6 +701,8 @@ def _context(vp: dict[str, VehicleParameters], st: State) -> dict:
     z = st.altitude_m[np.isfinite(st.altitude_m)] if st.altitude_m is not None else np.zeros(0)
     return {
         "aux_w": float(np.mean([p.auxiliary_power_w for p in vp.values()])) if vp else 0.0,
+        # the fleet mean above is no vehicle's load where they differ (an outside fleet: 900 / 350 / 500 W)
+        "aux_w_by_vehicle": {vid: float(p.auxiliary_power_w) for vid, p in sorted(vp.items())},
         "cr": float(np.mean([p.rolling_coefficient for p in vp.values()])) if vp else 0.0,
         "altitude_m": float(np.median(z)) if z.size else 0.0,
     }
@@ -743,15 +750,17 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
 
 
 def _constant_aux(groups, coefs, aux_col: dict) -> dict:
-    """The constant auxiliary load as re-fitted jointly with the climate term [W], fleet mean.
+    """The constant auxiliary load as re-fitted jointly with the climate term [W], fleet mean and per vehicle.
 
     Where the constant was identified from data it absorbed the mean heater
     power before the diagnosis (diagnosis_notes.md, traps); the climate load
     of a trip is the term *plus* the change of that constant, so both are
     reported. Empty when every vehicle's constant came from its table.
     """
-    refit = [aux_col[g.name][1] + float(c[aux_col[g.name][0]]) for g, c in zip(groups, coefs, strict=True) if g.name in aux_col]
-    return {"constant_aux_power_w_refit": float(np.mean(refit))} if refit else {}
+    refit = {g.name.removeprefix("base:"): aux_col[g.name][1] + float(c[aux_col[g.name][0]]) for g, c in zip(groups, coefs, strict=True) if g.name in aux_col}
+    if not refit:
+        return {}
+    return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
 def _round(d: dict) -> dict:

@@ -274,6 +274,7 @@ TERMS: tuple[Term, ...] = (
             "heating_w_per_k": c["heating_w_per_k"], "cooling_w_per_k": c["cooling_w_per_k"],
             "heating_below_c": th[0], "cooling_above_c": th[1],
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
+            "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),
         },
         explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({p['aux_power_w_at_0c']:.0f} W at 0 degC, {p['aux_power_w_at_20c']:.0f} W at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
     ),

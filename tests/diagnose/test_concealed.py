@@ -6,6 +6,8 @@ A fast subset of the matrix; the full effect x seed table is
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import polars as pl
 import pytest
@@ -92,6 +94,15 @@ def test_auxiliary_load_cuts_error_on_trips_never_fitted(concealed, seed):
     print(f"auxiliary_load seed {seed}, trips without battery data: MAPE {before:.2f} % -> {after:.2f} % (true curve: {floor:.2f} %)")
     assert after <= 0.4 * before
     assert after <= max(2.5, floor + 1.0)
+    # the constant load the climate term sits on, per vehicle (a fleet mean is no vehicle's load)
+    p = case.finding("auxiliary_load")["parameters"]
+    truth = {v["vehicle_id"]: v for v in json.loads((case.sim.truth_dir / "truth_vehicles.json").read_text())}
+    by_vehicle = p["constant_aux_power_w_by_vehicle"]
+    assert set(by_vehicle) == set(truth)
+    assert p["constant_aux_power_w"] == pytest.approx(np.mean(list(by_vehicle.values())), rel=1e-3)
+    stated = run_query(case.db, "select vehicle_id, value from vehicle_parameters where parameter = 'auxiliary_power_w' and source = 'vehicle_table'")
+    for vid, value in stated.iter_rows():
+        assert by_vehicle[vid] == pytest.approx(truth[vid]["auxiliary_power_w"]) == pytest.approx(value)
 
 
 def test_payload_per_trip_estimates_follow_truth(concealed):
