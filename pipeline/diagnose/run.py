@@ -277,6 +277,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     profiles: dict[str, tuple[float, float]] = {}
     profiles2: dict[str, tuple[float, float]] = {}  # the second threshold's (Term.grid2)
+    # the thresholds inside the profile intervals, as the term takes them (pairs for two)
+    profile_sets: dict[str, list] = {}
 
     def profile_over(term, current, candidates, rows):
         """(SSE of the fit with the term at each threshold in ``candidates``, in order; columns)."""
@@ -309,6 +311,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             grid = list(term.grid)
             sses, k = profile_over(term, current, grid, rows)
             best = grid[int(np.argmin(sses))]  # the first of equal minima
+            taken = list(grid)
         else:
             # Two thresholds (heating below, cooling above): heating with cooling a typical 6 K
             # higher, then cooling given heating, then (if cooling moved) heating given cooling.
@@ -328,9 +331,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 c = h + 6.0
             if c == h + 6.0:  # nothing moved: the first profile stands
                 grid, sses, best, k = list(term.grid), first, (h, c), k2
+                taken = [(t, t + 6.0) for t in grid]
             else:
                 grid = [t for t in term.grid if t < c]
-                sses, k = profile_over(term, current, [(t, c) for t in grid], rows)
+                taken = [(t, c) for t in grid]
+                sses, k = profile_over(term, current, taken, rows)
                 best = (grid[int(np.argmin(sses))], c)
         best_sse = min(sses)
         # Profile interval: thresholds whose SSE lies within chi2(1, 95 %) of the best, with the
@@ -342,9 +347,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         deff = sel.design_effect([*current, grp_best], rows, blocks)
         limit = best_sse * (1.0 + 3.84 * deff / n_eff)
         profiles[term.effect] = profile_interval(grid, sses, limit)
+        profile_sets[term.effect] = _ends_and_middle([t for t, v in zip(taken, sses, strict=True) if v <= limit])
         if term.grid2:
             limit2 = min(sses2) * (1.0 + 3.84 * deff / n_eff)
             profiles2[term.effect] = profile_interval(grid2, sses2, limit2)
+            profile_sets[term.effect] += _ends_and_middle([(best[0], c2) for c2, v in zip(grid2, sses2, strict=True) if v <= limit2])
         return best
 
     def pseudo_trips():
@@ -551,16 +558,29 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             intervals = {}
             ci = coef_ci.get(id(grp))
             if ci is not None and np.isfinite(ci).all():
-                lo_p = term.parameters(dict(zip(term.names, ci[:, 0].tolist(), strict=True)), th, ctx)
-                hi_p = term.parameters(dict(zip(term.names, ci[:, 1].tolist(), strict=True)), th, ctx)
-                for name_p, val in params_.items():
-                    a, b = lo_p.get(name_p), hi_p.get(name_p)
-                    if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p not in (term.threshold_name, term.threshold2_name) and a != b:
-                        lo_v, hi_v = min(a, b), max(a, b)
-                        if name_p in term.assumed_rel_95:
-                            extra = abs(val) * term.assumed_rel_95[name_p]
-                            lo_v, hi_v = val - np.hypot(val - lo_v, extra), val + np.hypot(hi_v - val, extra)
-                        intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
+                spans = _parameter_spans(term, ci, th, ctx, params_)
+                # A threshold is itself uncertain (its profile interval): the coefficients'
+                # intervals at the chosen threshold alone are conditional on it and missed the
+                # truth where slope and onset trade off (an outside fleet's cooling: onset 26.5
+                # vs 24 degC, slope +50 %). The union over the thresholds inside the profile
+                # interval, each refitted with the rest of the model, is stated instead.
+                for th_alt in profile_sets.get(term.effect, []):
+                    if th_alt == th:
+                        continue
+                    alt = _refit_at_threshold(term, th_alt, grp, current, rows, blocks, st, candidate_groups)
+                    if alt is None:
+                        continue
+                    c_alt, ci_alt = alt
+                    p_alt = term.parameters(dict(zip(term.names, c_alt.tolist(), strict=True)), th_alt, ctx)
+                    for name_p, (lo_v, hi_v) in _parameter_spans(term, ci_alt, th_alt, ctx, p_alt).items():
+                        if name_p in spans:
+                            spans[name_p] = (min(spans[name_p][0], lo_v), max(spans[name_p][1], hi_v))
+                for name_p, (lo_v, hi_v) in spans.items():
+                    val = params_[name_p]
+                    if name_p in term.assumed_rel_95:
+                        extra = abs(val) * term.assumed_rel_95[name_p]
+                        lo_v, hi_v = val - np.hypot(val - lo_v, extra), val + np.hypot(hi_v - val, extra)
+                    intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
             if term.threshold_name and term.effect in profiles:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
             if term.threshold2_name and term.effect in profiles2:
@@ -747,6 +767,47 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         if len(out) >= top:
             break
     return out
+
+
+def _ends_and_middle(values: list) -> list:
+    """The first, middle and last of ``values``: where a coefficient that trades off against a
+    threshold reaches its extremes, at a fraction of refitting every grid point."""
+    return list(dict.fromkeys([values[0], values[len(values) // 2], values[-1]])) if values else []
+
+
+def _parameter_spans(term, ci: np.ndarray, th, ctx: dict, params_: dict) -> dict[str, tuple[float, float]]:
+    """(low, high) of each scalar parameter from the coefficients' interval ``ci`` (k x 2) at threshold ``th``.
+
+    The parameters at the lower and at the upper coefficients, and the point value,
+    so the span always holds the estimate; thresholds themselves are left out
+    (their interval is the profile's).
+    """
+    lo_p = term.parameters(dict(zip(term.names, ci[:, 0].tolist(), strict=True)), th, ctx)
+    hi_p = term.parameters(dict(zip(term.names, ci[:, 1].tolist(), strict=True)), th, ctx)
+    out = {}
+    for name_p, val in params_.items():
+        a, b = lo_p.get(name_p), hi_p.get(name_p)
+        if isinstance(val, float | int) and isinstance(a, float | int) and isinstance(b, float | int) and name_p not in (term.threshold_name, term.threshold2_name) and a != b:
+            out[name_p] = (min(a, b, val), max(a, b, val))
+    return out
+
+
+def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups):
+    """(coefficients, k x 2 interval) of ``term`` refitted at threshold ``th`` with the rest of the model, or None."""
+    alt_grp, _ = candidate_groups(term, st, th)
+    groups = [alt_grp if gg is grp else gg for gg in current]
+    if not any(gg is alt_grp for gg in groups):
+        return None
+    coef = sel.fit_groups(groups, rows, blocks)
+    se = sel.clustered_se(groups, rows, blocks)
+    if se is None:
+        return None
+    offsets = sel.column_offsets(groups)
+    i = next(j for j, gg in enumerate(groups) if gg is alt_grp)
+    c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
+    if not np.isfinite(s_).all():
+        return None
+    return c, np.column_stack([c - 1.96 * s_, c + 1.96 * s_])
 
 
 def _constant_aux(groups, coefs, aux_col: dict) -> dict:

@@ -209,14 +209,22 @@ def test_air_density_named_with_its_altitude(concealed):
         ("regen_soc_limit", 2, "soc_threshold_pct", None),
         ("auxiliary_load", 1, "aux_power_w_at_0c", None),
         ("auxiliary_load", 2, "aux_power_w_at_0c", None),
+        # the cooling slope trades off against its onset, which the few warm trips hardly fix:
+        # conditional on the chosen onset its interval missed seed 1's truth ([77, 119] vs
+        # 73.9 W/K); the union over the onsets inside its profile interval holds it
+        ("auxiliary_load", 1, "cooling_w_per_k", None),
+        ("auxiliary_load", 2, "cooling_w_per_k", None),
+        ("auxiliary_load", 1, "aux_power_w_at_30c", None),
+        ("auxiliary_load", 1, "heating_w_per_k", None),
         # the interval carries the unlogged sea-level pressure (the key's weather differs from the standard)
         ("air_density", 1, "rho_kg_m3_at_0c", "air_density_kg_m3_at_0c_500m"),
         ("rotational_inertia", 2, "mass_factor", None),
     ],
 )
 def test_true_parameter_inside_the_reported_95pct_interval(concealed, effect, seed, key, truth_key):
-    """Intervals are trip-clustered (coefficients) or design-effect-inflated profiles widened by
-    the grid's resolution (thresholds); each must hold the answer key's value."""
+    """Intervals are trip-clustered (coefficients, over the thresholds inside their profile
+    interval) or design-effect-inflated profiles widened by the grid's resolution
+    (thresholds); each must hold the answer key's value."""
     case = concealed((effect,), seed)
     f = case.finding(effect)
     lo, hi = f["evidence"]["intervals_95pct"][key]
