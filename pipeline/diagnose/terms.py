@@ -316,7 +316,10 @@ TERMS: tuple[Term, ...] = (
         explanation=lambda p: f"rotating parts add inertia: effective mass {p['mass_factor']:.3f} x m in acceleration only (seed 001 eq. (2)); the baseline used m",
     ),
     Term(
-        "powertrain_loss", _powertrain_loss, ("idle_w", "copper_w_per_kn2", "speed_w_per_mps"), ((0.0, 3000.0), (0.0, 200.0), (0.0, 200.0)), "shift", "columns",
+        # copper loss in wheel force^2: seed 001 eq. (15) has 4.2e-3 W/(N m)^2 of wheel torque in
+        # all, about 460 W/kN^2 at a 0.33 m wheel; the bound leaves room above that (at 200 an
+        # outside fleet's 126-194 W/kN^2 car, van and SUV ran into it)
+        "powertrain_loss", _powertrain_loss, ("idle_w", "copper_w_per_kn2", "speed_w_per_mps"), ((0.0, 3000.0), (0.0, 1000.0), (0.0, 200.0)), "shift", "columns",
         active=lambda st, _: np.ones(st.v.size, bool),
         parameters=lambda c, th, ctx: dict(c),
         explanation=lambda p: f"powertrain losses depend on torque and speed, with {max(p['idle_w'], 0.0):.0f} W at standstill (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
