@@ -21,6 +21,7 @@ def parse_duration_s(text: str) -> float:
 
 def _cmd_ingest(args) -> int:
     from pipeline import run
+    from pipeline.ingest.adapters import ADAPTERS
     from pipeline.parallel import ExecutorConfig
     from pipeline.store.db import DatabaseLocked
 
@@ -28,6 +29,9 @@ def _cmd_ingest(args) -> int:
         executor = ExecutorConfig(args.executor, args.workers, args.scheduler)
     except ValueError as exc:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
+        return 2
+    if args.source != "native" and args.source not in ADAPTERS:
+        print(f"evpipe ingest: --source {args.source!r}: not a known input format; use native or one of {', '.join(sorted(ADAPTERS))}", file=sys.stderr)
         return 2
     if args.watch:
         run.watch(Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs, executor=executor)
@@ -143,6 +147,11 @@ def _cmd_diagnose(args) -> int:
     if not db.exists():
         print(f"evpipe diagnose: {db}: no such database (run `evpipe ingest SOURCE --db {db}` first)", file=sys.stderr)
         return 1
+    # before the work, not after it: a report that cannot be written is found out at once
+    for flag, out in (("--json", args.json), ("--markdown", args.markdown)):
+        if out and not Path(out).resolve().parent.is_dir():
+            print(f"evpipe diagnose: {flag} {out}: folder {Path(out).resolve().parent} does not exist", file=sys.stderr)
+            return 2
     try:
         d = diagnose(db, dataset=args.dataset)
         report = report_dict(d)
@@ -151,6 +160,9 @@ def _cmd_diagnose(args) -> int:
     except DatabaseLocked as exc:
         print(f"evpipe diagnose: {exc}", file=sys.stderr)
         return 75
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"evpipe diagnose: {exc}", file=sys.stderr)
+        return 1
     if args.json:
         Path(args.json).write_text(_json.dumps(report, indent=2) + "\n")
     if args.markdown:
@@ -169,6 +181,9 @@ def _cmd_dashboard(args) -> int:
 def _cmd_checks(args) -> int:
     from pipeline.store.query import run_checks
 
+    if not Path(args.db).exists():
+        print(f"evpipe checks: {args.db}: no such database", file=sys.stderr)
+        return 1
     failures = run_checks(Path(args.db))
     for name, n in failures.items():
         print(f"{name}: {n} rows" if n else f"{name}: ok")

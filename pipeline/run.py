@@ -156,6 +156,13 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
             {"vehicle_id": v if known_key else None, "trip_id": t if known_key else None, "rule": "bad_row", "reason": f"{n} rows: {rejects.details.get(rule, rule)}", "n_rows": n}
         )
     fr.rows_rejected += sum(orphans.values())
+    if not parts:
+        # not one row belongs to a trip: the file as a whole is unusable, and a scheduler must
+        # hear of it (exit 3), not find an "ingested" file that stored nothing
+        fr.status = "quarantined"
+        reasons = "; ".join(f"{n} rows: {rejects.details.get(rule, rule)}" for (_, _, rule), n in orphans.items())
+        fr.message = f"no_usable_rows: no row could be kept ({reasons or 'no data rows'})"
+        return fr
     for vehicle_id, trip_id, rows in parts:
         pt = process_trip(vehicle_id, trip_id, rows, known.get((vehicle_id, trip_id)), rejects)
         fr.trips.append(pt)
@@ -349,6 +356,8 @@ def ingest(
             for q in fr.quarantine:
                 if q["trip_id"] is not None:
                     log.warning("%s", f"{task.path}: trip {q['vehicle_id']}/{q['trip_id']}: {q['rule']}: {q['reason']}")
+                elif fr.status != "quarantined":
+                    log.warning("%s", f"{task.path}: {q['rule']}: {q['reason']} (dropped; no trip to file them under)")
             batch.append(fr)
             pending_samples += fr.rows_stored
             bar.step(Path(task.path).name)

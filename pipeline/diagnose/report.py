@@ -38,6 +38,24 @@ def report_dict(d) -> dict:
     }
 
 
+def _num(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _parameter_text(params: dict, intervals: dict) -> str:
+    """Parameters as a person reads them: value (interval), per-trip and per-vehicle values listed."""
+    parts = []
+    for name, v in params.items():
+        if isinstance(v, dict):
+            items = list(v.items())
+            shown = ", ".join(f"{k} {_num(x)}" for k, x in items[:12])
+            parts.append(f"`{name}`: {shown}" + (f", ... ({len(items)} in all; the JSON report has every one)" if len(items) > 12 else ""))
+        else:
+            ci = intervals.get(name)
+            parts.append(f"`{name}` = {_num(v)}" + (f" ({_num(ci[0])} to {_num(ci[1])})" if ci else ""))
+    return "; ".join(parts)
+
+
 def markdown_summary(d) -> str:
     lines = [f"# Diagnosis of {d.dataset}", ""]
     b, f = d.baseline, d.final
@@ -50,13 +68,15 @@ def markdown_summary(d) -> str:
             "**No finding is established**: some effects improve the held-out fit by more than their nulls do, but not consistently enough "
             "across trips to be accepted; more trips would decide. Closest candidates:"
         )
-    for m in d.near_misses:
-        lines.append(
+    def near_miss_lines():
+        return [
             f"- `{m['effect']}` (not accepted): held-out gain {m['improvement_pct']:.1f} % against {m['null_improvement_pct']:.1f} % for its null; "
-            f"{m['why_not']}" + (f"; parameters if it were: {json.dumps(m['parameters_if_accepted'])}" if m["parameters_if_accepted"] else "")
-        )
-    if d.near_misses:
-        lines.append("")
+            f"{m['why_not']}" + (f"; parameters if it were: {_parameter_text(m['parameters_if_accepted'], {})}" if m["parameters_if_accepted"] else "")
+            for m in d.near_misses
+        ]
+
+    if not d.findings and d.near_misses:
+        lines += [*near_miss_lines(), ""]
     for x in d.findings:
         lines += [
             f"## {x.rank}. `{x.effect}`",
@@ -64,13 +84,15 @@ def markdown_summary(d) -> str:
             f"{x.explanation[0].upper() + x.explanation[1:]}.",
             "",
             f"- where: {x.where}; {x.share_pct:.0f} % of the unexplained energy, most on {', '.join(x.trips[:5]) or 'all trips'}",
-            f"- parameters: {json.dumps(x.parameters)}" + (f"; 95 % intervals {json.dumps(x.intervals)}" if x.intervals else ""),
+            f"- parameters (95 % interval): {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
             f"- evidence: held-out gain {x.gain_pct:.1f} % against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
             "",
         ]
     if d.findings:
         lines.append(f"With every finding: MAPE {f['trip_energy_mape_pct']:.2f} %, power RMSE {f['power_rmse_w']:.0f} W (held out).")
+        if d.near_misses:
+            lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)
     if top.height:
         lines += ["", "Where the residual energy sat before the findings (driving phase): " + ", ".join(f"{r['bin']} {r['share_before_pct']:.0f} %" for r in top.to_dicts())]

@@ -44,12 +44,15 @@ EVIDENCE_FACTOR = 10.0  # p-values within this factor of the round's smallest co
 # 2^-n >= MAX_P, i.e. n <= 6. With 10 here, a 59 kW regen cap beside a 10 Hz heater, on 9
 # trips at a signed-rank p of 0.064 (inconsistent over the trips that could decide), passed
 # by beating 49 nulls.
-FEW_TRIPS = int(np.ceil(np.log2(1.0 / sel.MAX_P)))
+FEW_TRIPS = int(np.ceil(np.log2(1.0 / sel.MAX_P)))  # 7
 PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # ... and the least it must explain: on a handful of trips a few mis-modelled hard brakes can
 # beat every null by a fraction of a percent (seen: a 90 kW regen cap taking 0.3 % of an
 # inertia residual), a concentrated real effect explains far more (SOC limit on 3 trips: 7 %)
 FEW_TRIPS_MIN_GAIN_PCT = 1.0
+# A candidate that beats its null on this few trips is listed as a near miss whatever its p:
+# more trips could decide it (the BMW i3's 7 trips: a heater at p 0.078).
+NEAR_MISS_FEW_TRIPS = 10
 
 SAMPLE_QUERY = """
 select vehicle_id, trip_id, sample_index, segment_id, elapsed_s, dt_s, speed_mps, accel_mps2, grade_pct,
@@ -146,12 +149,20 @@ def _scramble(st: State, field_name: str, kind: str, rng) -> State:
 def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | None = None) -> Diagnosis:
     """Run the whole diagnosis on a fitted database (see the module docstring)."""
     db_path = Path(db_path)
-    samples, trips, params = _load(db_path)
-    if params.height == 0:
-        from pipeline.models.fit import fit
+    from pipeline.models.fit import fit, stale_fit_reason
 
+    con = store.connect_readonly(db_path)
+    try:
+        stale = stale_fit_reason(con)
+    finally:
+        con.close()
+    if stale:
+        # the diagnosis compares with the stored baseline: it must describe these trips
+        log.warning("%s: %s; running `evpipe fit` first", db_path, stale)
         fit(db_path)
-        samples, trips, params = _load(db_path)
+    samples, trips, params = _load(db_path)
+    if not trips["has_battery_data"].any():
+        raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")
     vp = _vehicle_params(params)
     trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
     code = {k: i for i, k in enumerate(trip_keys)}
@@ -749,7 +760,7 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         null = max(gain_null, 0.0)
         n_trips_acting = n_active.get(term.effect, 0)
         # listed only where more trips could decide: few trips, or nearly significant already
-        if gain - null <= sel.MIN_MARGIN_PCT or gain <= sel.NULL_FACTOR * null or not (n_trips_acting < FEW_TRIPS or pval < 0.05):
+        if gain - null <= sel.MIN_MARGIN_PCT or gain <= sel.NULL_FACTOR * null or not (n_trips_acting < NEAR_MISS_FEW_TRIPS or pval < 0.05):
             continue
         reasons = []
         if pval >= sel.MAX_P:

@@ -168,12 +168,19 @@ def p_value(before: Score, after: Score, trips: np.ndarray | None = None) -> flo
 
 def _ols(groups: list[Group], rows: np.ndarray, b: Blocks):
     """Duration-weighted OLS of the block residual on the groups' live columns (statsmodels)."""
+    import warnings
+
     from statsmodels.regression.linear_model import OLS  # not statsmodels.api: 1 s of imports
+    from statsmodels.tools.sm_exceptions import SingularMatrixWarning
 
     X = np.hstack([g.X for g in groups])[rows]
     w = np.sqrt(b.dur[rows])
     live = np.sqrt(np.mean((X * w[:, None]) ** 2, axis=0)) > 0
-    return OLS(b.y[rows] * w, X[:, live] * w[:, None]).fit(), live
+    with warnings.catch_warnings():
+        # per-trip columns of a few trips can be collinear with a vehicle's base columns; the
+        # pseudo-inverse then spreads the shared part, and the report's intervals say how wide
+        warnings.simplefilter("ignore", SingularMatrixWarning)
+        return OLS(b.y[rows] * w, X[:, live] * w[:, None]).fit(), live
 
 
 def clustered_se(groups: list[Group], rows: np.ndarray, b: Blocks) -> np.ndarray | None:

@@ -218,6 +218,32 @@ def _trip_energy(values: np.ndarray, dt_s: np.ndarray, trip_codes: np.ndarray, n
     return np.bincount(trip_codes, weights=np.nan_to_num(values) * dt_s, minlength=n_trips) / 3.6e6
 
 
+def stale_fit_reason(con) -> str | None:
+    """Why the stored fit no longer describes the stored trips, or None when it does.
+
+    ``con`` is an open connection. A fit is stale when there is none, when trips were
+    ingested (new or replaced content) after the last fit started, or when the number
+    of trips differs from the one it fitted (trips removed). Diagnosing against such a
+    fit would mix models of different trips (and crash on a vehicle it never saw).
+    """
+    has = {r[0] for r in con.execute("select table_name from duckdb_tables() where table_name in ('fit_runs', 'trips')").fetchall()}
+    if "trips" not in has:
+        return "no trips"
+    if "fit_runs" not in has:
+        return "never fitted"
+    last = con.execute("select started_at, n_trips from fit_runs where finished_at is not null order by fit_id desc limit 1").fetchone()
+    if last is None:
+        return "never fitted"
+    started, n_fitted = last
+    n_now, newest = con.execute("select count(*), max(ingested_at) from trips").fetchone()
+    if newest is not None and newest > started:
+        n_after = con.execute("select count(*) from trips where ingested_at > ?", [started]).fetchone()[0]
+        return f"{n_after} trip(s) ingested after the last fit"
+    if n_now != n_fitted:
+        return f"the last fit covered {n_fitted} trips, the database now holds {n_now}"
+    return None
+
+
 def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s: float = 0.0, seed: int = 0) -> FitSummary:
     """Fit and store every model; see the module docstring for the flow."""
     if identify not in ("missing", "all", "none"):

@@ -95,6 +95,34 @@ def test_bad_file_is_quarantined_and_batch_goes_on(tmp_path):
     assert "speed_kmh" in reason
 
 
+def test_file_of_which_no_row_can_be_kept_is_quarantined(tmp_path):
+    """Every row without a vehicle id: nothing stored, so the file is quarantined and the run
+    exits 3 (it used to count as ingested with exit 0: a scheduler never heard of it)."""
+    src = write_fleet(tmp_path / "logs", n_files=1)
+    to_csv_frame(make_trip(300, trip_id="nokey")).with_columns(vehicle_id=pl.lit(None, pl.String)).write_csv(src / "nokey.csv")
+    db = tmp_path / "fleet.duckdb"
+    s = run.ingest(src, db)
+    assert (s.files_ingested, s.files_quarantined, s.exit_code) == (1, 1, run.EXIT_PARTIAL)
+    assert (s.rows_in, s.rows_stored, s.rows_rejected) == (900, 600, 300)
+    reasons = [r[0] for r in q(db, "select reason from quarantine where source_file like '%nokey.csv'")]
+    assert any("without vehicle_id or trip_id" in r for r in reasons), reasons
+    status, message = q(db, "select f.status, f.message from ingested_files f where source_file like '%nokey.csv'")[0]
+    assert status == "quarantined" and message.startswith("no_usable_rows")
+    assert all(n == 0 for n in run_checks(db).values())
+
+
+def test_cli_usage_errors_exit_2_and_missing_databases_1(tmp_path):
+    src = write_fleet(tmp_path / "logs", n_files=1)
+    r = subprocess.run([*EVPIPE, "ingest", str(src), "--db", str(tmp_path / "x.duckdb"), "--source", "foo"], capture_output=True, text=True)
+    assert r.returncode == 2 and "not a known input format" in r.stderr and "bmw-i3-tum" in r.stderr
+    r = subprocess.run([*EVPIPE, "checks", "--db", str(tmp_path / "none.duckdb")], capture_output=True, text=True)
+    assert r.returncode == 1 and "no such database" in r.stderr and "Traceback" not in r.stderr
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    r = subprocess.run([*EVPIPE, "diagnose", "--db", str(db), "--json", str(tmp_path / "no" / "such" / "r.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_bad_rows_are_counted_not_lost(tmp_path):
     src = tmp_path / "logs"
     src.mkdir()

@@ -1,0 +1,72 @@
+"""`evpipe diagnose` after scheduled ingestion: it must never diagnose against a fit of other trips."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import polars as pl
+import pytest
+
+from pipeline import run
+from pipeline.diagnose.run import diagnose
+from pipeline.ingest import native
+from pipeline.models.fit import fit
+from pipeline.simulate import SimulationConfig, simulate_fleet
+from pipeline.store.query import run_query
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    root = tmp_path_factory.mktemp("stale")
+    sim = simulate_fleet(root / "fleet", SimulationConfig(seed=4, n_vehicles=3, trips_per_vehicle=6, trip_minutes=(8.0, 15.0)))
+    return root, sim
+
+
+def test_a_vehicle_ingested_after_the_fit_is_fitted_before_the_diagnosis(fleet, tmp_path):
+    """The first night brings EV01 and EV02, the second EV03: the second diagnosis used to crash
+    (KeyError: 'EV03') on the first night's fit, and new trips of known vehicles were diagnosed
+    with no stored baseline."""
+    _, sim = fleet
+    src = tmp_path / "inbox"
+    src.mkdir()
+    shutil.copy(sim.out_dir / "vehicles.csv", src / "vehicles.csv")
+    for vid in ("EV01", "EV02"):
+        shutil.copytree(sim.out_dir / vid, src / vid)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    first = diagnose(db)  # never fitted: fits first
+    assert {r["vehicle_id"] for r in first.trip_rows} == {"EV01", "EV02"}
+
+    shutil.copytree(sim.out_dir / "EV03", src / "EV03")
+    run.ingest(src, db, progress=False)
+    second = diagnose(db)
+    n_trips = run_query(db, "select count(*) from trips").item()
+    assert second.n_trips == n_trips == 18
+    counts = dict(run_query(db, "select model, count(*) from trip_predictions group by model").rows())
+    assert counts["baseline"] == counts["regression"] == counts["physics_residual"] == n_trips
+    assert run_query(db, "select count(*) from fit_runs").item() == 2
+    rows = pl.DataFrame(second.trip_rows)
+    assert rows.filter(pl.col("model") == "diagnosed").height == n_trips
+
+    # nothing new: the stored fit stands, no third fit
+    diagnose(db)
+    assert run_query(db, "select count(*) from fit_runs").item() == 2
+
+
+def test_a_database_without_battery_data_is_refused_with_a_reason(fleet, tmp_path):
+    _, sim = fleet
+    src = tmp_path / "nobattery"
+    src.mkdir()
+    shutil.copy(sim.out_dir / "vehicles.csv", src / "vehicles.csv")
+    for f in sorted(p for p in (sim.out_dir / "EV01").rglob("*") if p.is_file())[:2]:
+        frame, _ = native.read_file(f)
+        frame.with_columns(battery_voltage_v=pl.lit(None, pl.Float64), battery_current_a=pl.lit(None, pl.Float64)).write_parquet(src / f"{f.name.split('.')[0]}.parquet")
+    db = tmp_path / "cycles.duckdb"
+    run.ingest(src, db, progress=False)
+    fit(db)
+    with pytest.raises(ValueError, match="no trip has battery voltage and current"):
+        diagnose(db)
+    r = subprocess.run([sys.executable, "-m", "pipeline.cli", "diagnose", "--db", str(db)], capture_output=True, text=True)
+    assert r.returncode == 1 and "nothing to diagnose" in r.stderr and "Traceback" not in r.stderr
