@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import quote
 
+import numpy as np
 import polars as pl
 
 from pipeline.schema import CATEGORICAL_LEVELS, CONTRACT_SAMPLE_COLUMNS, REQUIRED_SAMPLE_COLUMNS
@@ -154,6 +155,42 @@ def _csv_fields(line: bytes) -> list[str]:
     return next(csv.reader([text]), [])
 
 
+_RAGGED = "__evpipe_fields__"
+
+
+def _ragged_rows(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
+    """(fields in the header, data-row indices whose field count differs, their counts).
+
+    polars pads a short row with nulls and cuts a long one (``truncate_ragged_lines``),
+    silently: a row cut in the middle of a file would pass as a row with missing values,
+    later "repaired" under rules that name the wrong cause. Counted on the bytes (one
+    comma per field boundary) where the file has no quotes; with quotes the csv module
+    reads each line. Empty lines are left to the missing-key rule.
+    """
+    empty = (0, np.zeros(0, np.int64), np.zeros(0, np.int64))
+    if not data:
+        return empty
+    if b'"' in data:
+        lines = data.split(b"\n")
+        counts = np.array([len(_csv_fields(ln)) if ln.strip(b"\r") else -1 for ln in lines], np.int64)
+    else:
+        buf = np.frombuffer(data, np.uint8)
+        nl = np.flatnonzero(buf == ord("\n"))
+        ends = np.r_[nl, buf.size]
+        starts = np.r_[0, nl + 1]
+        commas = np.flatnonzero(buf == ord(","))
+        counts = np.searchsorted(commas, ends) - np.searchsorted(commas, starts) + 1
+        blank = (ends - starts) - (np.take(buf, np.clip(ends - 1, 0, buf.size - 1)) == ord("\r")) * (ends > starts) <= 0
+        counts = np.where(blank, -1, counts)
+    if counts.size and data.endswith(b"\n"):
+        counts = counts[:-1]  # after the final newline there is no line
+    if counts.size < 2:
+        return empty
+    header, rows = int(counts[0]), counts[1:]
+    bad = np.flatnonzero((rows != header) & (rows >= 0))
+    return header, bad, rows[bad]
+
+
 def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | None, list[str]]:
     """The file as read, a CSV's last line cut mid-row left out; (frame, (header, cut line) fields or None, notes on the file)."""
     name = path.name.lower()
@@ -173,6 +210,10 @@ def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | N
             truncate_ragged_lines=True,
             encoding="utf8-lossy",
         )
+        n_header, ragged, n_fields = _ragged_rows(data)
+        if ragged.size and ragged.max() < frame.height:
+            frame = frame.with_columns(pl.Series(_RAGGED, np.zeros(frame.height, np.int32)).scatter(ragged, n_fields.astype(np.int32)))
+            notes.append(f"__ragged__{n_header}:{int(ragged[0]) + 1}")
         return frame, cut, notes
     except (Exception, pl.exceptions.PanicException) as exc:  # polars raises several types for broken files, and panics on some
         raise QuarantineError(path, "file_unreadable", f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
@@ -509,8 +550,28 @@ def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Read one native log file (CSV, CSV.gz or Parquet) into contract columns."""
     path = Path(path)
     raw, cut, notes = _read_raw(path)
+    ragged_header, first_ragged = next((tuple(int(x) for x in n.removeprefix("__ragged__").split(":")) for n in notes if n.startswith("__ragged__")), (None, None))
+    notes = [n for n in notes if not n.startswith("__ragged__")]
+    dropped_ragged = None
+    if ragged_header is not None:
+        # rows with more or fewer fields than the header: their values cannot be trusted to sit
+        # in the right columns (a short row is a line cut mid-file, a long one often an
+        # unquoted separator inside a value), so they are dropped as bad rows, by trip
+        bad = raw[_RAGGED] > 0
+        dropped_ragged = raw.filter(bad)
+        raw = raw.filter(~bad).drop(_RAGGED)
     frame, rejects = to_contract(raw, path)
     rejects.notes += notes
+    if dropped_ragged is not None and dropped_ragged.height:
+        cols = [c.strip().lower() for c in dropped_ragged.columns]
+        key_at = [cols.index(k) if k in cols else None for k in ("vehicle_id", "trip_id")]
+        for row in dropped_ragged.iter_rows():
+            n = row[-1]
+            # a key is trusted only if its field lay within the row: a short row lost the rest
+            v, t = (str(row[i]).strip() if i is not None and i < n and row[i] not in (None, "") else None for i in key_at)
+            key = (v, t, "bad_row:field_count") if v and t else (None, None, "bad_row:missing_key")
+            rejects.dropped[key] += 1
+        rejects.details["bad_row:field_count"] = f"row with {dropped_ragged[_RAGGED][0]} fields where the header has {ragged_header}: its values cannot be placed in their columns; first at data row {first_ragged}"
     if cut:
         names = [c.strip().lower() for c in cut[0]]
         fields = [c.strip() for c in cut[1]]

@@ -248,3 +248,23 @@ def test_retry_quarantined_reads_a_quarantined_file_again(tmp_path, monkeypatch)
     assert (retried.files_ingested, retried.files_quarantined, retried.rows_stored, retried.exit_code) == (1, 0, 60, 0)
     assert q(db, "select status from source_files") == [("ingested",)]
     assert all(n == 0 for n in run_checks(db).values()), run_checks(db)
+
+
+@pytest.mark.parametrize("quoted", [False, True])
+def test_rows_with_too_few_or_too_many_fields_are_dropped_as_bad_rows(tmp_path, quoted):
+    """A line cut mid-file (5 of 19 fields) was padded with nulls and its missing values then
+    "repaired" under battery and GPS rules that named the wrong cause; a line with two extra
+    fields was cut silently. Both are now dropped, by trip, as bad rows that say why."""
+    lines = GOOD_CSV.decode().split("\n")
+    header = lines[0]
+    if quoted:  # the csv module's path: a quoted field somewhere in the file
+        header = header.replace("vehicle_id", '"vehicle_id"', 1)
+    lines[0] = header
+    lines[10] = ",".join(lines[10].split(",")[:5])
+    lines[20] = lines[20] + ",x,y"
+    s, db = _ingest(tmp_path, {"ragged.csv": "\n".join(lines).encode()})
+    assert (s.rows_stored, s.rows_rejected, s.files_quarantined) == (58, 2, 0)
+    rows = q(db, "select rule, n_samples, detail from cleaning_events where action = 'dropped'")
+    assert [(r[0], r[1]) for r in rows] == [("bad_row", 2)]
+    assert "fields where the header has 19" in rows[0][2] and "first at data row 10" in rows[0][2]
+    assert q(db, "select count(*) from cleaning_events where rule in ('battery_outlier', 'gps_dropout_filled')")[0][0] == 0
