@@ -140,7 +140,15 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
         fr.status = "quarantined"
         fr.message = f"{exc.rule}: {exc.reason}"
         fr.rows_in = _count_rows(path)
-        fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": fr.rows_in})
+        trips = getattr(exc, "trips", None) or []
+        if trips:  # the file says which trips it held: each is named, so a query by trip finds it
+            for v, t, n in trips:
+                fr.quarantine.append({"vehicle_id": v, "trip_id": t, "rule": exc.rule, "reason": exc.reason, "n_rows": n})
+            rest = fr.rows_in - sum(n for _, _, n in trips)  # rows without a key, a cut last line
+            if rest > 0:
+                fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": rest})
+        else:
+            fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": fr.rows_in})
         return fr
     fr.rows_in = frame.height + rejects.n_dropped
     fr.message = "; ".join(rejects.notes)
@@ -161,7 +169,7 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
         # hear of it (exit 3), not find an "ingested" file that stored nothing
         fr.status = "quarantined"
         reasons = "; ".join(f"{n} rows: {rejects.details.get(rule, rule)}" for (_, _, rule), n in orphans.items())
-        fr.message = f"no_usable_rows: no row could be kept ({reasons or 'no data rows'})"
+        fr.message = f"no_usable_rows: every row is a bad_row ({reasons or 'no data rows'})"
         return fr
     for vehicle_id, trip_id, rows in parts:
         pt = process_trip(vehicle_id, trip_id, rows, known.get((vehicle_id, trip_id)), rejects)

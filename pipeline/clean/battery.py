@@ -35,6 +35,9 @@ def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarr
     bad_u |= np.abs(u - med) > VOLTAGE_JUMP_FRACTION * np.abs(med)
     bad_i = ~np.isfinite(i) | (np.abs(i) > CURRENT_MAX_A)
     n_bad = int((bad_u | bad_i).sum())
+    # say which: a value missing from the log (or nulled by the reader as unparseable) is not
+    # an outlier, and the detail must not send the reader looking for one
+    n_missing = int((~np.isfinite(np.asarray(voltage_v, float)) | ~np.isfinite(np.asarray(current_a, float))).sum())
     u[bad_u] = np.nan
     i[bad_u | bad_i] = np.nan  # power needs both: a bad voltage makes the current's sample unusable too
     u[bad_i] = np.nan
@@ -47,7 +50,17 @@ def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarr
                 "battery_outlier",
                 "repaired",
                 n_bad,
-                f"voltage outside {VOLTAGE_MIN_V:g}-{VOLTAGE_MAX_V:g} V or >{VOLTAGE_JUMP_FRACTION:.0%} from its neighbours, or |current| > {CURRENT_MAX_A:g} A; interpolated",
+                "; ".join(
+                    part
+                    for part in (
+                        f"{n_missing} with voltage or current missing" if n_missing else "",
+                        f"{n_bad - n_missing} with voltage outside {VOLTAGE_MIN_V:g}-{VOLTAGE_MAX_V:g} V or >{VOLTAGE_JUMP_FRACTION:.0%} from its neighbours, or |current| > {CURRENT_MAX_A:g} A"
+                        if n_bad > n_missing
+                        else "",
+                    )
+                    if part
+                )
+                + "; interpolated",
             )
         )
     return u, i, repaired, events

@@ -49,11 +49,12 @@ column is parsed (format inference only tries what these leave unparsed)."""
 class QuarantineError(Exception):
     """The file as a whole cannot be ingested; the message says why."""
 
-    def __init__(self, path: Path | str, rule: str, reason: str):
+    def __init__(self, path: Path | str, rule: str, reason: str, trips: list[tuple[str, str, int]] | None = None):
         super().__init__(f"{path}: {rule}: {reason}")
         self.path = str(path)
         self.rule = rule
         self.reason = reason
+        self.trips = trips or []  # (vehicle_id, trip_id, rows) the file holds, where it says
 
 
 @dataclass
@@ -445,7 +446,16 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     raw = _normalise_names(raw, path)
     missing = [c for c in REQUIRED_SAMPLE_COLUMNS if c not in raw.columns]
     if missing:
-        raise QuarantineError(path, "missing_required_columns", "missing " + ", ".join(missing))
+        reason = "missing " + ", ".join(missing)
+        header = " ".join(raw.columns)
+        other = next((sep for sep in (";", "\t", "|") if sep in header), None)
+        if other is not None and raw.width <= 2:
+            reason += f" (the header is split by {other!r}, not ','; the trip-log contract is comma-separated; for a real-data set pass its --source)"
+        trips = None
+        if "vehicle_id" in raw.columns and "trip_id" in raw.columns:
+            keys = raw.select(pl.col("vehicle_id").cast(pl.String).str.strip_chars(), pl.col("trip_id").cast(pl.String).str.strip_chars()).drop_nulls()
+            trips = [(v, t, n) for v, t, n in keys.group_by("vehicle_id", "trip_id", maintain_order=True).len().iter_rows()]
+        raise QuarantineError(path, "missing_required_columns", reason, trips)
     if raw.height == 0:
         raise QuarantineError(path, "empty_file", "no data rows")
     _check_column_types(raw, path)

@@ -236,7 +236,8 @@ def test_corrupted_logs_never_crash_and_every_row_is_accounted_for(specs):
             q_rows = [r for r in quarantine if r[0] == str(path)]
             assert rejected == sum(r[5] for r in q_rows) + dropped.get(str(path), 0), f"{path.name}: rejected rows without a reason"
             if status == "quarantined":
-                assert stored == 0 and rejected == rows_in and len(q_rows) == 1
+                # one row for the file, or one per trip where the file still says which it holds
+                assert stored == 0 and rejected == rows_in and len(q_rows) >= 1 and len({r[3] for r in q_rows}) == 1
                 assert any(str(path) in m and q_rows[0][3] in m for m in logs.messages), "the log names the file and the rule"
             for _, vehicle_id, trip_id, rule, reason, _ in q_rows:
                 assert rule in NAMED_RULES and reason

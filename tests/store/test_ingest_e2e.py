@@ -91,8 +91,14 @@ def test_bad_file_is_quarantined_and_batch_goes_on(tmp_path):
     assert rows["garbage.csv"] == "missing_required_columns"
     assert rows["empty.csv"] in ("file_unreadable", "empty_file")
     assert q(db, "select count(*) from trips") == [(4,)]
-    reason = q(db, "select reason from quarantine where source_file like '%missing.parquet'")[0][0]
+    reason, trip = q(db, "select reason, trip_id from quarantine where source_file like '%missing.parquet'")[0]
     assert "speed_kmh" in reason
+    assert trip == "nocols"  # the file names its trip, so the quarantine does too
+    # a file split by ';' says so
+    (src / "semi.csv").write_text(to_csv_frame(make_trip(30, trip_id="semi")).write_csv(separator=";"))
+    run.ingest(src, db)
+    reason = q(db, "select reason from quarantine where source_file like '%semi.csv'")[0][0]
+    assert "split by ';'" in reason
 
 
 def test_file_of_which_no_row_can_be_kept_is_quarantined(tmp_path):
@@ -107,7 +113,7 @@ def test_file_of_which_no_row_can_be_kept_is_quarantined(tmp_path):
     reasons = [r[0] for r in q(db, "select reason from quarantine where source_file like '%nokey.csv'")]
     assert any("without vehicle_id or trip_id" in r for r in reasons), reasons
     status, message = q(db, "select f.status, f.message from ingested_files f where source_file like '%nokey.csv'")[0]
-    assert status == "quarantined" and message.startswith("no_usable_rows")
+    assert status == "quarantined" and message.startswith("no_usable_rows") and "bad_row" in message
     assert all(n == 0 for n in run_checks(db).values())
 
 
