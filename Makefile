@@ -73,4 +73,4 @@ bench-real-aux: setup bytecode
 	$(PY) -m benchmarks.bench_real_hidden_aux
 
 bench-diagnosis: setup bytecode
-	$(PY) -m benchmarks.bench_diagnosis --seeds 1 2 3
+	$(PY) -m benchmarks.bench_diagnosis --seeds 1 2

@@ -54,6 +54,9 @@ def _cmd_ingest(args) -> int:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
         return run.EXIT_FAILED
     print(run.format_summary(summary, Path(args.db)))
+    if summary.files_seen == 0:
+        hint = "*.csv, *.csv.gz and *.parquet trip logs" if args.source == "native" else f"the files the {args.source} adapter reads"
+        print(f"evpipe ingest: warning: no trip-log file found under {args.source_dir} (looked for {hint}; is --source right?)", file=sys.stderr)
     return summary.exit_code
 
 
@@ -94,7 +97,11 @@ def _cmd_simulate(args) -> int:
             conceal=args.conceal,
         )
     except ValueError as exc:
-        print(f"evpipe simulate: {exc}", file=sys.stderr)
+        # the config's field names, as the command line spells them
+        text = str(exc)
+        for field_name, flag in (("n_vehicles and trips_per_vehicle", "--vehicles and --trips"), ("sample_rate_hz", "--rate-hz"), ("altitude_noise_m", "--altitude-noise-m")):
+            text = text.replace(field_name, flag)
+        print(f"evpipe simulate: {text}", file=sys.stderr)
         return 2
     try:
         s = simulate_fleet(Path(args.out_dir), cfg, truth_dir=Path(args.truth_dir) if args.truth_dir else None, overwrite=args.overwrite)
@@ -130,7 +137,10 @@ def _cmd_fit(args) -> int:
     for w in out.warnings:
         print(f"  note: {w}")
     if out.summary is not None and out.summary.height:
+        import polars as pl
+
         fleet = out.summary.filter(out.summary["vehicle_id"].is_null()).drop("vehicle_id", "fit_id")
+        fleet = fleet.with_columns(pl.col(pl.Float64).round(3))  # for reading; the table keeps every digit
         print("held-out accuracy (trips with battery data, each predicted by models that never saw it):")
         sys.stdout.write(format_result(fleet, "table"))
     return 0
@@ -214,18 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sql", help="run a read-only SQL query on the results and print a table", description="Run one read-only SQL query against the database (main tables: trips, samples, vehicles, ingestion_runs, ingested_files, cleaning_events, quarantine, trip_predictions, model_summary, diagnosis_findings; 'show tables' lists them all; see sql/examples/).")
     s.add_argument("query", nargs="?", default=None, help="the query ('-' reads it from standard input)")
     s.add_argument("--file", help="read the query from a .sql file")
-    s.add_argument("--db", default=DEFAULT_DB)
-    s.add_argument("--format", choices=["table", "csv", "json"], default="table")
+    s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file (default {DEFAULT_DB})")
+    s.add_argument("--format", choices=["table", "csv", "json"], default="table", help="output format (default table)")
     s.add_argument("--max-rows", type=int, default=10_000, help="stop after this many rows, saying so on stderr (default 10000; 0: no limit)")
     s.set_defaults(func=_cmd_sql)
 
     s = sub.add_parser("simulate", help="write a synthetic fleet in the input format, with a truth file", description="Write a synthetic fleet (several vehicle types, routes, drivers, hills, weather, sensor noise and data defects) in the trip-log format, and its truth in OUT_DIR.truth/.")
     s.add_argument("out_dir", metavar="OUT_DIR")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--vehicles", type=int, default=6)
-    s.add_argument("--trips", type=int, default=5, help="trips per vehicle")
-    s.add_argument("--rate-hz", type=float, default=1.0)
-    s.add_argument("--altitude-noise-m", type=float, default=3.0)
+    s.add_argument("--seed", type=int, default=0, help="every random draw follows from it, concealed effects' parameters included (default 0)")
+    s.add_argument("--vehicles", type=int, default=6, help="vehicles in the fleet (default 6)")
+    s.add_argument("--trips", type=int, default=5, help="trips per vehicle (default 5)")
+    s.add_argument("--rate-hz", type=float, default=1.0, help="logging rate, 0.2-10 Hz (default 1)")
+    s.add_argument("--altitude-noise-m", type=float, default=3.0, help="GPS altitude noise sd [m] (default 3)")
     s.add_argument("--no-defects", action="store_true", help="clean logs (no injected defects)")
     s.add_argument("--truth-dir", default=None, help="where the truth goes (default OUT_DIR.truth beside OUT_DIR)")
     s.add_argument("--overwrite", action="store_true", help="replace OUT_DIR and the truth folder if they are not empty")
@@ -236,14 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_simulate)
 
     s = sub.add_parser("fit", help="fit the energy models per trip and store their predictions", description="Identify blank vehicle parameters (seed 002), fit the baseline, regression and physics-residual models with trips held out, and the 1-RC battery model; store everything in the database.")
-    s.add_argument("--db", default=DEFAULT_DB)
+    s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file written by `evpipe ingest` (default {DEFAULT_DB})")
     s.add_argument("--folds", type=int, default=5, help="cross-validation folds by trip (default 5)")
     s.add_argument("--identify", choices=["missing", "all", "none"], default="missing", help="which baseline parameters to identify from data: those the vehicle table leaves blank (default), all (check the table), none")
-    s.add_argument("--lock-timeout", type=float, default=0.0, metavar="SECONDS")
+    s.add_argument("--lock-timeout", type=float, default=0.0, metavar="SECONDS", help="wait this long for another writer before giving up (default 0: exit 75 at once)")
     s.set_defaults(func=_cmd_fit)
 
-    s = sub.add_parser("diagnose", help="find the physics the baseline left out, model it, show the fit improve", description="Locate where measured and baseline battery power differ, name the left-out physics from the catalogue (selected on held-out trips against a null), fit it and report the improvement. Runs `fit` first if needed.")
-    s.add_argument("--db", default=DEFAULT_DB)
+    s = sub.add_parser("diagnose", help="find the physics the baseline left out, model it, show the fit improve", description="Locate where measured and baseline battery power differ, name the left-out physics from the catalogue (selected on held-out trips against a null), fit it and report the improvement. Runs `fit` first if there is no fit or trips were ingested after it.")
+    s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file written by `evpipe ingest` (default {DEFAULT_DB})")
     s.add_argument("--json", default=None, metavar="OUT", help="write the report as JSON (diagnosis_report.md)")
     s.add_argument("--markdown", default=None, metavar="OUT", help="write the Markdown summary")
     s.add_argument("--dataset", default=None, help="name of the data set in the report (default: the database path)")
@@ -256,8 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--debug", action="store_true", help="Dash debug mode (shows tracebacks in the browser: development only)")
     s.set_defaults(func=_cmd_dashboard)
 
-    s = sub.add_parser("checks", help="run the SQL checks of sql/checks (each must return no rows)")
-    s.add_argument("--db", default=DEFAULT_DB)
+    s = sub.add_parser("checks", help="run the SQL checks of sql/checks (each must return no rows)", description="Run the consistency checks of sql/checks/ (row accounting, keys, ranges); each prints ok or the number of rows breaking it; exit 1 if any does.")
+    s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file (default {DEFAULT_DB})")
     s.set_defaults(func=_cmd_checks)
 
     s = sub.add_parser("demo", help="ingest the bundled sample data and serve the dashboard", description="Ingest sample_data/ (or --data) into --db and serve the dashboard at a printed local URL.")

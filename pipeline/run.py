@@ -351,6 +351,7 @@ def ingest(
             tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
 
         pending_samples = 0
+        stored_by: dict[tuple[str, str], str] = {}  # trip -> file of this run that stored it
         executor = executor.resolved(len(tasks))
         if len(tasks):
             log.info("%d changed files on the %s executor%s", len(tasks), executor.kind, f" ({executor.n_workers} workers)" if executor.kind != "local" else "")
@@ -358,6 +359,16 @@ def ingest(
         for task, fr in zip(tasks, parallel.ordered_map(process_file_task, tasks, executor, source, snapshot, samples_folder), strict=True):
             if executor.kind != "local":
                 fr = _reconcile(fr, state.trips, task, source, samples_folder)
+            for t in fr.trips:
+                # the contract keeps a trip in one file: two files of one run with different
+                # content for it leave only the later one, which must not pass unremarked
+                if t.status in ("new", "replaced"):
+                    other = stored_by.get((t.vehicle_id, t.trip_id))
+                    if other is not None and other != task.path:
+                        note = f"trip_in_two_files: {t.vehicle_id}/{t.trip_id} also in {other} with other content; this file's version is kept"
+                        fr.message = f"{fr.message}; {note}" if fr.message else note
+                        log.warning("%s", f"{task.path}: {note}")
+                    stored_by[(t.vehicle_id, t.trip_id)] = task.path
             summary.add(fr)
             if fr.status == "quarantined":
                 log.warning("%s", f"{task.path}: quarantined: {fr.message}")

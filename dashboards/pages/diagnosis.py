@@ -129,7 +129,8 @@ def _kpi(label: str, value: str):
 
 def _metrics(m: dict | None) -> tuple[str, str]:
     m = m or {}
-    return _num(m.get("trip_energy_mape_pct")), _num(m.get("power_rmse_w"))
+    mape = m.get("trip_energy_mape_pct")
+    return ("—" if mape is None else f"{mape:.2f}"), _num(m.get("power_rmse_w"))
 
 
 def status_block(run: dict, n_findings: int):
@@ -148,6 +149,16 @@ def status_block(run: dict, n_findings: int):
         style={"display": "flex", "gap": "24px", "margin": "8px 0", "flexWrap": "wrap"},
     )
     children = [kpis]
+    after, now = run.get("trips_ingested_after") or 0, run.get("trips_now")
+    if after or (now is not None and run.get("n_trips") is not None and now != run["n_trips"]):
+        children.insert(
+            0,
+            html.P(
+                f"Out of date: the database now holds {now} trips ({after} ingested after this diagnosis); run `evpipe diagnose` again.",
+                className="diagnosis-stale",
+                style={"color": "#b71c1c"},
+            ),
+        )
     if n_findings == 0:
         children.insert(
             0,
@@ -190,7 +201,7 @@ def finding_detail(finding: dict | None, report: dict):
             [
                 html.Strong("Evidence: "),
                 f"held-out gain {_num(finding['improvement_pct'])} % against {_num(finding['null_improvement_pct'])} % for its scrambled null, p = {finding['p_value']:.2g}; "
-                f"held-out MAPE {_num(finding['heldout_before_mape_pct'])} → {_num(finding['heldout_after_mape_pct'])} %, "
+                f"held-out MAPE {finding['heldout_before_mape_pct']:.2f} → {finding['heldout_after_mape_pct']:.2f} %, "
                 f"power RMSE {_num(finding['heldout_before_power_rmse_w'])} → {_num(finding['heldout_after_power_rmse_w'])} W.",
             ]
         ),
@@ -294,7 +305,7 @@ def layout(db_path):
             html.H3("Residuals before and after"),
             html.P(
                 "Before: the baseline of `evpipe fit`; after: the baseline plus every finding (model `diagnosed`), on held-out trips. "
-                "The findings table's before/after errors come from the diagnosis's own refit on the same folds and can differ slightly.",
+                "The findings table's before/after errors are the same held-out figures, one finding after another (`trip_predictions` gives the first and the last).",
                 style={"fontSize": "13px", "color": "#555"},
             ),
             html.Div(

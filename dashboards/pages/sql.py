@@ -29,7 +29,7 @@ NO_DATABASE = "No database yet: run `evpipe ingest SOURCE --db PATH` first."
 HINT = "Choose a preset or type a query, then press Run."
 TABLES_HINT = (
     "Tables and views: trips, samples, vehicles, trip_predictions, trip_model_stats, model_summary, sample_predictions, "
-    "diagnosis_findings, diagnosis_locations, diagnosis_runs, cleaning_events, ingestion_runs (`show tables` lists them all)."
+    "diagnosis_findings, diagnosis_locations, diagnosis_runs, cleaning_events, ingestion_runs, ingested_files, quarantine (`show tables` lists them all)."
 )
 
 

@@ -59,14 +59,19 @@ def layout(db_path):
     )
 
 
+def _deg(x) -> str:
+    """A temperature to the degree, never "-0"."""
+    return str(int(round(float(x))))
+
+
 def curve_summary(curve, n_trips: int) -> str:
     if curve is None:
         return f"{n_trips} trips with battery data and a temperature: too few for a curve."
     at = curve.at
     cold, warm = np.clip([-5.0, 20.0], curve.temp_c[0], curve.temp_c[-1])
     return (
-        f"Fit over {curve.n_trips:,} trips (R² {curve.r_squared:.2f}): lowest consumption at {curve.minimum_temp_c:.0f} °C, "
-        f"{float(at(curve.minimum_temp_c)):.1f} kWh/100 km; at {cold:.0f} °C {float(at(cold)):.1f}, at {warm:.0f} °C {float(at(warm)):.1f} kWh/100 km"
+        f"Fit over {curve.n_trips:,} trips (R² {curve.r_squared:.2f}): lowest consumption at {_deg(curve.minimum_temp_c)} °C, "
+        f"{float(at(curve.minimum_temp_c)):.1f} kWh/100 km; at {_deg(cold)} °C {float(at(cold)):.1f}, at {_deg(warm)} °C {float(at(warm)):.1f} kWh/100 km"
         + (f" (trips at {curve.at_speed_kmh:.0f} km/h)." if curve.speed_adjusted else ".")
     )
 

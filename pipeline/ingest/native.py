@@ -591,6 +591,7 @@ def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
         rejects.dropped[key] += 1
         rejects.details["bad_row:truncated_line"] = f"the last line is cut short ({len(fields)} of {len(names)} fields, no final newline): the file ends mid-row"
         rejects.notes.append(f"file_truncated: the last line is cut short ({len(fields)} of {len(names)} fields); that row is dropped")
+        log.warning("%s: the last line is cut short (%d of %d fields, no final newline): that row is dropped", path, len(fields), len(names))
     return frame, rejects
 
 

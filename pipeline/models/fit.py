@@ -249,6 +249,8 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
     if identify not in ("missing", "all", "none"):
         raise ValueError(f"identify must be missing, all or none, not {identify!r}")
     db_path = Path(db_path)
+    if not db_path.exists():  # before the lock, which would leave a stray .lock file beside nothing
+        raise FileNotFoundError(f"{db_path}: no such database (run `evpipe ingest SOURCE --db {db_path}` first)")
     with store.writer_lock(db_path, lock_timeout_s):
         con = store.connect_readonly(db_path)
         try:

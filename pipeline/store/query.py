@@ -191,6 +191,14 @@ def _translate(exc: duckdb.Error, db_path: Path, query: str) -> Exception:
 # --- running --------------------------------------------------------------------
 
 
+def _distinct_show_tables(statement: str) -> str:
+    """``show tables`` once per name: the Parquet views are bound per connection as temporary views
+    of the same names as the stored ones, which DuckDB would otherwise list twice."""
+    if re.fullmatch(r"\s*show\s+tables\s*;?\s*", statement, flags=re.IGNORECASE):
+        return "select distinct name from (show tables) order by name"
+    return statement
+
+
 def run_query(
     db_path: Path,
     query: str,
@@ -223,7 +231,7 @@ def run_queries(
 
     Every statement is checked before any runs; the time limit covers them all.
     """
-    statements = [(check_read_only(q), p) for q, p in queries]
+    statements = [(_distinct_show_tables(check_read_only(q)), p) for q, p in queries]
     con = connect_readonly(db_path, lock_down=lock_down, memory_limit=memory_limit)
     timer = threading.Timer(timeout_s, con.interrupt)
     timer.start()

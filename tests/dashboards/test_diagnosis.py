@@ -105,6 +105,17 @@ def no_findings_db(analysed_db, tmp_path_factory):
     return db
 
 
+def test_status_says_when_the_diagnosis_is_out_of_date(analysed_db):
+    """A diagnosis of 30 trips shown for a database that now holds more must say so."""
+    status = diagnosis_outputs(analysed_db, 1, "mean_ambient_temp_c")[0]
+    assert "Out of date" not in json.dumps(status, default=str)
+    from dashboards.pages.diagnosis import status_block
+
+    run = run_query(analysed_db, "select * from diagnosis_runs order by diagnosed_at desc limit 1").to_dicts()[0]
+    stale = status_block({**run, "trips_now": run["n_trips"] + 4, "trips_ingested_after": 4}, 1)
+    assert "Out of date: the database now holds" in json.dumps(stale, default=str)
+
+
 def test_empty_states_explain_themselves(tmp_path, undiagnosed_db, no_findings_db):
     status, rows, *_ = diagnosis_outputs(tmp_path / "none.duckdb", None, None)
     assert "No database yet" in status[0].children and rows == []

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.real_data
 RECORDED = [
     ("bmw-i3-tum", "bmw_i3_tum", 2.4, 19.2, 5.0),
     ("motives-gecr", "motives_lab_gecr", 4.0, 6.4, 22.2),
-    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 20.6, 22.3, 51.8),
+    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 19.6, 22.3, 51.8),
 ]
 MARGIN_PCT = 2.0
 

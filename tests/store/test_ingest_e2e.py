@@ -250,3 +250,19 @@ def test_table_output_wider_than_the_terminal_is_shown_as_records():
     lines = text.splitlines()
     assert lines[0].startswith("-[ record 1 ]") and lines[1] == "column_0  | 0" and "column_11 | null" in lines
     assert lines[-1] == "(2 rows)" and max(map(len, lines)) <= 80
+
+
+def test_one_trip_in_two_files_of_a_run_is_reported(tmp_path):
+    """The contract keeps a trip in one file; two files with different content for it leave
+    the later file's version, and the run says so (it used to pass as '1 new, 1 replaced')."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    a = make_trip(300, vehicle_id="v0", trip_id="t0", seed=1)
+    a.write_parquet(src / "a.parquet")
+    a.with_columns(pl.col("speed_kmh") + 2.0).write_parquet(src / "b.parquet")
+    db = tmp_path / "fleet.duckdb"
+    s = run.ingest(src, db)
+    assert (s.trips_new, s.trips_replaced) == (1, 1)
+    msgs = dict(q(db, "select regexp_extract(source_file, '[^/]+$'), message from ingested_files"))
+    assert "trip_in_two_files: v0/t0 also in" in msgs["b.parquet"] and "a.parquet" in msgs["b.parquet"]
+    assert q(db, "select regexp_extract(source_file, '[^/]+$') from trips") == [("b.parquet",)]
