@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import re
 import sys
 from pathlib import Path
@@ -34,8 +35,20 @@ def _cmd_ingest(args) -> int:
         print(f"evpipe ingest: --source {args.source!r}: not a known input format; use native or one of {', '.join(sorted(ADAPTERS))}", file=sys.stderr)
         return 2
     if args.watch:
-        run.watch(Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs, executor=executor)
-        return 0
+        if args.every < 1.0:
+            print(f"evpipe ingest: --every {args.every:g} s: use at least 1 s between rounds", file=sys.stderr)
+            return 2
+        try:
+            return run.watch(
+                Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs,
+                executor=executor, batch_files=args.batch_files, retry_quarantined=args.retry_quarantined,
+            )
+        except KeyboardInterrupt:
+            print("evpipe ingest: stopped", file=sys.stderr)
+            return 130
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"evpipe ingest: {exc}", file=sys.stderr)
+            return run.EXIT_FAILED
     try:
         summary = run.ingest(
             Path(args.source_dir),
@@ -162,21 +175,28 @@ def _cmd_diagnose(args) -> int:
         if out and not Path(out).resolve().parent.is_dir():
             print(f"evpipe diagnose: {flag} {out}: folder {Path(out).resolve().parent} does not exist", file=sys.stderr)
             return 2
+        if out and (Path(out).is_dir() or not os.access(Path(out).resolve().parent, os.W_OK)):
+            print(f"evpipe diagnose: {flag} {out}: not a file this user can write", file=sys.stderr)
+            return 2
     try:
-        d = diagnose(db, dataset=args.dataset)
+        d = diagnose(db, dataset=args.dataset, lock_timeout_s=args.lock_timeout)
         report = report_dict(d)
         summary = markdown_summary(d)
-        store_report(db, d, report, summary)
+        store_report(db, d, report, summary, lock_timeout_s=args.lock_timeout)
     except DatabaseLocked as exc:
         print(f"evpipe diagnose: {exc}", file=sys.stderr)
         return 75
     except (FileNotFoundError, ValueError) as exc:
         print(f"evpipe diagnose: {exc}", file=sys.stderr)
         return 1
-    if args.json:
-        Path(args.json).write_text(_json.dumps(report, indent=2) + "\n")
-    if args.markdown:
-        Path(args.markdown).write_text(summary)
+    try:
+        if args.json:
+            Path(args.json).write_text(_json.dumps(report, indent=2) + "\n")
+        if args.markdown:
+            Path(args.markdown).write_text(summary)
+    except OSError as exc:  # the report is stored in the database all the same
+        print(f"evpipe diagnose: cannot write the report file: {exc} (the report is in the database: diagnosis_runs)", file=sys.stderr)
+        return 1
     print(summary)
     return 0
 
@@ -200,12 +220,19 @@ def _cmd_checks(args) -> int:
     return 1 if any(failures.values()) else 0
 
 
+def _port(text: str) -> int:
+    port = int(text)
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a TCP port (1-65535)")
+    return port
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="evpipe", description="EV fleet trip logs -> clean, derived trips and energy models in DuckDB, with a dashboard.")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    s = sub.add_parser("ingest", help="ingest trip logs (CSV, CSV.gz, Parquet) into a DuckDB database", description="Ingest every new or changed trip-log file under SOURCE into the database. Safe to run from cron: idempotent, locked, exit status 0 ok, 3 some files or trips quarantined, 75 another writer is running, 1 failure.")
+    s = sub.add_parser("ingest", help="ingest trip logs (CSV, CSV.gz, Parquet) into a DuckDB database", description="Ingest every new or changed trip-log file under SOURCE into the database. Safe to run from cron: idempotent, locked, exit status 0 ok, 3 some files or trips quarantined, 75 another writer is running, 1 failure, 2 a usage error.")
     s.add_argument("source_dir", metavar="SOURCE", help="directory (scanned recursively) or one file")
     s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file (default {DEFAULT_DB}); samples go to <name>.samples/ beside it")
     s.add_argument("--source", default="native", help="input format: native (the trip-log contract) or a real-data adapter: bmw-i3-tum, motives-gecr, peugeot-e208-carscanner, drive-cycles-fastsim")
@@ -257,12 +284,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", default=None, metavar="OUT", help="write the report as JSON (diagnosis_report.md)")
     s.add_argument("--markdown", default=None, metavar="OUT", help="write the Markdown summary")
     s.add_argument("--dataset", default=None, help="name of the data set in the report (default: the database path)")
+    s.add_argument("--lock-timeout", type=float, default=0.0, metavar="SECONDS", help="wait this long for another writer before giving up (default 0: exit 75 at once)")
     s.set_defaults(func=_cmd_diagnose)
 
     s = sub.add_parser("dashboard", help="serve the dashboard on the results", description="Serve the Dash dashboard reading the database through short-lived read-only connections.")
     s.add_argument("--db", default=DEFAULT_DB)
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
-    s.add_argument("--port", type=int, default=8050)
+    s.add_argument("--port", type=_port, default=8050, help="TCP port, 1-65535 (default 8050)")
     s.add_argument("--debug", action="store_true", help="Dash debug mode (shows tracebacks in the browser: development only)")
     s.set_defaults(func=_cmd_dashboard)
 
@@ -274,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--db", default="demo_out/demo.duckdb")
     s.add_argument("--data", default=None, help="trip-log directory (default: the bundled sample_data/fleet)")
     s.add_argument("--host", default="127.0.0.1")
-    s.add_argument("--port", type=int, default=8050)
+    s.add_argument("--port", type=_port, default=8050)
     s.add_argument("--no-serve", action="store_true", help="stop after ingestion (no dashboard)")
     s.set_defaults(func=_cmd_demo)
     return p

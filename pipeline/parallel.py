@@ -25,6 +25,7 @@ run stored, so every executor produces the same database.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 from collections import deque
@@ -133,9 +134,17 @@ def _pool(config: ExecutorConfig, args: tuple):
         return
     from distributed import Client, LocalCluster
 
+    # distributed's INFO lines (workers starting, the cluster's address) would fill a cron log;
+    # they show with -v like the rest (the CLI sets the root level)
+    if logging.getLogger().getEffectiveLevel() > logging.INFO:
+        for name in ("distributed", "distributed.core", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.http.proxy"):
+            logging.getLogger(name).setLevel(logging.WARNING)
     cluster = None
     if config.scheduler:
-        client = Client(config.scheduler)
+        try:
+            client = Client(config.scheduler, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"cannot reach the Dask scheduler at {config.scheduler}: {exc}".splitlines()[0]) from None
     else:
         cluster = LocalCluster(
             n_workers=config.n_workers, threads_per_worker=1, processes=True, dashboard_address=None, env={"POLARS_MAX_THREADS": _worker_polars_threads(config)}

@@ -396,20 +396,29 @@ def watch(
     max_runs: int | None = None,
     report=print,
     executor: ExecutorConfig = ExecutorConfig(),  # noqa: B008 - frozen, safe as default
-) -> None:
-    """Run ``ingest`` every ``every_s`` seconds until interrupted (for hosts without cron or systemd)."""
-    n = 0
+    batch_files: int = 200,
+    retry_quarantined: bool = False,
+) -> int:
+    """Run ``ingest`` every ``every_s`` seconds until interrupted (for hosts without cron or systemd).
+
+    Returns the exit status of the last round, as a single ``ingest`` would give it (0, 3, or
+    75 when the round was skipped because another writer held the lock).
+    """
+    n, code = 0, EXIT_OK
     while max_runs is None or n < max_runs:
         t0 = time.monotonic()
         try:
-            s = ingest(source_dir, db_path, source=source, lock_timeout_s=lock_timeout_s, progress=False, executor=executor)
+            s = ingest(source_dir, db_path, source=source, lock_timeout_s=lock_timeout_s, progress=False, executor=executor, batch_files=batch_files, retry_quarantined=retry_quarantined)
             report(format_summary(s, db_path))
+            code = s.exit_code
         except store.DatabaseLocked as exc:
             report(f"skipped this round: {exc}")
+            code = EXIT_LOCKED
         n += 1
         if max_runs is not None and n >= max_runs:
             break
         time.sleep(max(0.0, every_s - (time.monotonic() - t0)))
+    return code
 
 
 def format_summary(s: RunSummary, db_path: Path) -> str:

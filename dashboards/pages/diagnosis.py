@@ -160,13 +160,15 @@ def status_block(run: dict, n_findings: int):
             ),
         )
     if n_findings == 0:
-        children.insert(
-            0,
-            html.P(
-                [html.Strong(NO_FINDINGS), " No catalogue effect improved the fit on held-out trips by more than its scrambled null did; the evidence is below."],
-                className="diagnosis-no-findings",
-            ),
+        # the Markdown summary lists near misses ("No finding is established"): the page must not
+        # say that nothing beat its null when something did
+        near = "No finding is established" in (run.get("summary_md") or "")
+        text = (
+            " Some effects improved the held-out fit by more than their nulls did, but not consistently enough across trips to be accepted; the summary below lists the closest candidates, with what they would be."
+            if near
+            else " No catalogue effect improved the fit on held-out trips by more than its scrambled null did; the evidence is below."
         )
+        children.insert(0, html.P([html.Strong("No finding is established." if near else NO_FINDINGS), text], className="diagnosis-no-findings"))
     return children
 
 

@@ -99,7 +99,7 @@ def markdown_summary(d) -> str:
     return "\n".join(lines) + "\n"
 
 
-def store_report(db_path: Path, d, report: dict, summary: str) -> None:
+def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: float = 0.0) -> None:
     """Replace the diagnosis tables with ``d``; its per-sample power goes to Parquet beside the database.
 
     The Parquet files (``<db>.predictions/diagnosed/run_<stamp>/``, view
@@ -120,7 +120,7 @@ def store_report(db_path: Path, d, report: dict, summary: str) -> None:
         for f in d.findings
     ]
     run_folder = diagnosed_dir(db_path) / f"run_{diagnosed_at:%Y%m%dT%H%M%S%fZ}"
-    with store.writer_lock(db_path), store.publish(db_path) as con:
+    with store.writer_lock(db_path, lock_timeout_s), store.publish(db_path) as con:
         if d.sample_power is not None:
             fit_id = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0]
             _write_sample_power(run_folder, d.sample_power, fit_id, diagnosed_at)

@@ -146,7 +146,7 @@ def _scramble(st: State, field_name: str, kind: str, rng) -> State:
     return replace(st, **{field_name: out})
 
 
-def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | None = None) -> Diagnosis:
+def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | None = None, lock_timeout_s: float = 0.0) -> Diagnosis:
     """Run the whole diagnosis on a fitted database (see the module docstring)."""
     db_path = Path(db_path)
     from pipeline.models.fit import fit, stale_fit_reason
@@ -159,7 +159,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     if stale:
         # the diagnosis compares with the stored baseline: it must describe these trips
         log.warning("%s: %s; running `evpipe fit` first", db_path, stale)
-        fit(db_path)
+        fit(db_path, lock_timeout_s=lock_timeout_s)
     samples, trips, params = _load(db_path)
     if not trips["has_battery_data"].any():
         raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")

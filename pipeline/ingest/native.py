@@ -385,6 +385,10 @@ def _column_exprs(schema: pl.Schema, raw: pl.DataFrame | None):
         texts[name] = was
         if dtype == pl.String():
             out = was.str.to_lowercase() if name in CATEGORICAL_LEVELS else was
+            if name in ("vehicle_id", "trip_id"):
+                # a blank key is no key: stored as '' it named a folder DuckDB reads back as '_',
+                # and the trip's samples vanished from the samples view
+                out = pl.when(out == "").then(None).otherwise(out)
         else:
             text_like = isinstance(src_dtype, (pl.String, pl.Categorical, pl.Enum))
             out = was.cast(dtype, strict=False) if text_like else pl.col(name).cast(dtype, strict=False)

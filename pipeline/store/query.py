@@ -320,6 +320,10 @@ def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> st
     """``csv``, ``json`` or ``table``; a table wider than ``width`` (default: the terminal's) is
     printed one record per block, column and value per line, as psql's expanded display."""
     if fmt == "csv":
+        # CSV has no lists or structs: such a column is written as its JSON text
+        nested = [c for c, t in frame.schema.items() if t.is_nested()]
+        if nested:
+            frame = frame.with_columns(pl.Series(c, [None if v is None else json.dumps(v, default=str) for v in frame[c].to_list()], dtype=pl.String) for c in nested)
         return frame.write_csv()
     if fmt == "json":
         return json.dumps(frame.to_dicts(), default=str, indent=1) + "\n"

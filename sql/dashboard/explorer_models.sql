@@ -2,11 +2,22 @@
 -- Grain: one row per model (baseline, regression, physics_residual from `evpipe fit`;
 -- diagnosed from `evpipe diagnose`). Units: kWh, %, W. Errors are predicted - measured,
 -- null for trips without battery data; power_rmse_w only where the fit stored it.
+-- Only predictions of a fit that started after the trip's current content was ingested: a trip
+-- replaced since (new content under the same ids) has none until `evpipe fit` runs again.
 -- Parameters: $1 vehicle_id, $2 trip_id.
-with predictions as (
-    select model, energy_kwh_measured, energy_kwh_predicted, heldout
-    from trip_predictions
+with current_trip as (
+    select ingested_at
+    from trips
     where vehicle_id = $1 and trip_id = $2
+),
+predictions as (
+    select p.model, p.energy_kwh_measured, p.energy_kwh_predicted, p.heldout
+    from trip_predictions p
+    left join fit_runs f using (fit_id)
+    cross join current_trip t
+    where p.vehicle_id = $1 and p.trip_id = $2
+      -- rows of `evpipe diagnose` carry no fit id: the latest diagnosis's time stands for them
+      and coalesce(f.started_at, (select max(diagnosed_at) from diagnosis_runs)) >= t.ingested_at
 ),
 stats as (
     select model, power_rmse_w

@@ -314,3 +314,26 @@ def test_explorer_in_a_real_browser(dash_duo, analysed_db, trip_keys):
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "explorer.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]
     assert errors == []
+
+
+def test_a_trip_replaced_after_the_fit_shows_no_stale_predictions(tmp_path):
+    """New content under the same ids: the old fit's energies belong to the old content, so the
+    explorer shows none until `evpipe fit` runs again (it showed the old errors)."""
+    from pipeline import run
+    from pipeline.models.fit import fit
+    from tests.factory import make_trip
+
+    src = tmp_path / "logs"
+    src.mkdir()
+    for k in range(3):
+        make_trip(400, vehicle_id="v0", trip_id=f"t{k}", seed=k).write_parquet(src / f"t{k}.parquet")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    fit(db)
+    assert explorer_outputs(db, "v0/t1", "grade")[2]  # predictions for the fitted content
+    make_trip(400, vehicle_id="v0", trip_id="t1", seed=9).write_parquet(src / "t1.parquet")
+    assert run.ingest(src, db, progress=False).trips_replaced == 1
+    assert explorer_outputs(db, "v0/t1", "grade")[2] == []
+    assert explorer_outputs(db, "v0/t0", "grade")[2]  # untouched trips keep theirs
+    fit(db)
+    assert explorer_outputs(db, "v0/t1", "grade")[2]

@@ -268,3 +268,15 @@ def test_rows_with_too_few_or_too_many_fields_are_dropped_as_bad_rows(tmp_path, 
     assert [(r[0], r[1]) for r in rows] == [("bad_row", 2)]
     assert "fields where the header has 19" in rows[0][2] and "first at data row 10" in rows[0][2]
     assert q(db, "select count(*) from cleaning_events where rule in ('battery_outlier', 'gps_dropout_filled')")[0][0] == 0
+
+
+@pytest.mark.parametrize("blank", ["", " ", "\t"])
+def test_a_blank_vehicle_id_is_no_key(tmp_path, blank):
+    """A blank (not null) vehicle id in a Parquet file was stored as a trip whose samples landed
+    in a folder DuckDB read back as '_', so `samples` lost them; now it is a missing key."""
+    frame = BASE.with_columns(vehicle_id=pl.lit(blank))
+    s, db = _ingest(tmp_path, {"blank.parquet": frame, "good.parquet": make_trip(60, vehicle_id="ok", trip_id="t2")})
+    assert (s.files_quarantined, s.exit_code) == (1, run.EXIT_PARTIAL)
+    assert q(db, "select vehicle_id from trips") == [("ok",)]
+    assert q(db, "select count(*) from samples")[0][0] == 60
+    assert all(n == 0 for n in run_checks(db).values())

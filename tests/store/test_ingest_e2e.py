@@ -205,6 +205,9 @@ def test_cli_sql_formats(tmp_path):
     assert len(out.stdout.splitlines()) == 601 and out.stderr == ""
     out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "--format", "csv", "--max-rows", "0", "select * from range(20000)"], capture_output=True, text=True)
     assert len(out.stdout.splitlines()) == 20001 and out.stderr == ""
+    # lists and structs, which CSV cannot hold, are written as JSON text (it used to crash)
+    out = subprocess.run([*EVPIPE, "sql", "--db", str(db), "--format", "csv", "select [1, 2] as x, 3 as y"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.splitlines() == ["x,y", '"[1, 2]",3']
 
 
 def test_moved_database_still_finds_its_samples(tmp_path):
@@ -226,10 +229,17 @@ def test_watch_picks_up_new_files_between_rounds(tmp_path):
         if len(reports) == 1:  # a logger drops a new file while the watcher sleeps
             to_csv_frame(make_trip(300, vehicle_id="v9", trip_id="late")).write_csv(src / "late.csv")
 
-    run.watch(src, db, every_s=0.1, max_runs=2, report=report)
+    assert run.watch(src, db, every_s=0.1, max_runs=2, report=report) == run.EXIT_OK
     assert "2 new" in reports[0] and "1 new" in reports[1]
     assert q(db, "select count(*) from ingestion_runs") == [(2,)]
     assert q(db, "select count(*) from trips where trip_id = 'late'") == [(1,)]
+    # the exit status is the last round's: a file quarantined there makes it 3, as a single run
+    (src / "broken.csv").write_text("not,a,log\n1,2,3\n")
+    assert run.watch(src, db, every_s=0.1, max_runs=1, report=reports.append) == run.EXIT_PARTIAL
+    with writer_lock(db):
+        assert run.watch(src, db, every_s=0.1, max_runs=1, report=reports.append) == run.EXIT_LOCKED
+    r = subprocess.run([*EVPIPE, "ingest", str(tmp_path / "missing"), "--db", str(db), "--watch", "--max-runs", "1"], capture_output=True, text=True)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
 
 
 def test_duration_parser():
