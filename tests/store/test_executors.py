@@ -103,3 +103,13 @@ def test_auto_executor_pools_only_large_runs():
     assert auto.resolved(AUTO_MIN_FILES) == ExecutorConfig("processes", workers=2)
     assert ExecutorConfig(workers=1).resolved(10 * AUTO_MIN_FILES).kind == "local"  # one core: nothing to share
     assert ExecutorConfig("local").resolved(10 * AUTO_MIN_FILES).kind == "local"  # an explicit choice stands
+
+
+def test_an_unreachable_scheduler_is_a_message_not_a_traceback(tmp_path):
+    src = write_fleet(tmp_path / "logs", n_files=1)
+    r = subprocess.run(
+        [sys.executable, "-m", "pipeline.cli", "ingest", str(src), "--db", str(tmp_path / "x.duckdb"), "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--no-progress"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == run.EXIT_FAILED
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in r.stderr and "Traceback" not in r.stderr
