@@ -88,16 +88,32 @@ def trip_selection(db_path, search: str | None, vehicle_id: str | None, triggere
     """
     if not queries.database_ready(db_path):
         return vehicle_id, [], None
-    linked = queries.trip_from_search(search) if triggered != ids.EXPLORER_VEHICLE else None
+    from_url = triggered != ids.EXPLORER_VEHICLE
+    linked = queries.trip_from_search(search) if from_url else None
+    raw = queries.raw_trip_from_search(search) if from_url else None
     if linked:
         linked_vehicle = queries.parse_trip_key(linked)[0]
         trips = queries.trips_of_vehicle(db_path, linked_vehicle)
         if trips.height:
-            return linked_vehicle, _options(trips), linked
+            options = _options(trips)
+            if linked not in {o["value"] for o in options}:
+                options.append(_unknown_option(linked))
+            return linked_vehicle, options, linked
+    if raw and not linked:  # ?trip=garbage: kept, so the page says it is not a trip key
+        return vehicle_id, [_unknown_option(raw)], raw
     if not vehicle_id:
-        return vehicle_id, [], linked
+        # a link to a vehicle the database does not hold: the dropdown keeps it only as an option
+        return vehicle_id, ([_unknown_option(linked)] if linked else []), linked
     options = _options(queries.trips_of_vehicle(db_path, vehicle_id))
+    if linked:
+        options.append(_unknown_option(linked))
     return vehicle_id, options, linked or (options[0]["value"] if options else None)
+
+
+def _unknown_option(key: str) -> dict:
+    # a dropdown drops a value it has no option for, and the page would then say "pick a trip"
+    # instead of why the link leads nowhere
+    return {"label": f"{key} (not in the database)", "value": key}
 
 
 def _options(trips) -> list[dict]:

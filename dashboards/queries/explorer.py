@@ -49,6 +49,12 @@ def trip_from_search(search: str | None) -> str | None:
     return values[0] if values and parse_trip_key(values[0]) else None
 
 
+def raw_trip_from_search(search: str | None) -> str | None:
+    """The ``trip`` value of a URL query as given, well-formed or not (None when absent or empty)."""
+    values = parse_qs((search or "").lstrip("?")).get("trip")
+    return values[0] if values and values[0] else None
+
+
 def vehicles(db_path: Path) -> pl.DataFrame:
     return query(db_path, "explorer_vehicles")
 

@@ -212,8 +212,14 @@ def test_url_and_vehicle_choose_the_trip(analysed_db, trip_keys):
     n_trips = _ref(analysed_db, "select count(*) from trips where vehicle_id = ?", [first_vehicle]).item()
     assert vehicle == first_vehicle and len(options) == n_trips and value == options[0]["value"]
     # a link to a trip that does not exist: kept, and the page explains
-    assert trip_selection(analysed_db, "?trip=NOPE/T1", first_vehicle, None)[2] == "NOPE/T1"
+    vehicle, options, value = trip_selection(analysed_db, "?trip=NOPE/T1", first_vehicle, None)
+    assert value == "NOPE/T1" and value in [o["value"] for o in options]  # a dropdown drops a value it has no option for
     assert "not in the database" in explorer_outputs(analysed_db, "NOPE/T1", "grade")[0]
+    vehicle, options, value = trip_selection(analysed_db, f"?trip={first_vehicle}/NOPE", None, None)
+    assert value == f"{first_vehicle}/NOPE" and value in [o["value"] for o in options]
+    vehicle, options, value = trip_selection(analysed_db, "?trip=garbage", first_vehicle, None)
+    assert value == "garbage" and value in [o["value"] for o in options]
+    assert "is not a trip" in explorer_outputs(analysed_db, "garbage", "grade")[0]
 
 
 def test_empty_states_explain_themselves(tmp_path):
