@@ -51,7 +51,7 @@ PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # inertia residual), a concentrated real effect explains far more (SOC limit on 3 trips: 7 %)
 FEW_TRIPS_MIN_GAIN_PCT = 1.0
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
-# more trips could decide it (the BMW i3's 7 trips: a heater at p 0.078).
+# more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
 
 SAMPLE_QUERY = """
