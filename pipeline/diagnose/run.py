@@ -501,10 +501,17 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # Rank = explains most: by what the final model loses on held-out trips without the term,
     # not by the order the greedy search took them in (a rolling-surface term accepted before
     # the powertrain loss it partly stood in for would otherwise stay first: matrix, seed 2).
+    # "Most" is of the energy mismatch, the trip-energy error, and the power error breaks ties:
+    # a regen cap acts in a few hard brakes whose 10 s power errors are large, so on power alone
+    # it ranked above a cold-weather rolling loss that held five times the residual energy
+    # (a trial's seed 12: trip MAPE 5.2 -> 4.1 % for the cap, 4.1 -> 0.7 % for the rolling loss).
     if len(accepted) > 1:
+        final_mape = metrics(sc_folds.pred)["trip_energy_mape_pct"]
+
         def loss_without(item):
             without = [gg for gg in current if gg is not item[2]]
-            return sel.gain_pct(sel.score(without, blocks, _scheme(current), n_trips), sc_folds)
+            sc_w = sel.score(without, blocks, _scheme(current), n_trips)
+            return (round(metrics(sc_w.pred)["trip_energy_mape_pct"] - final_mape, 2), sel.gain_pct(sc_w, sc_folds))
         accepted.sort(key=loss_without, reverse=True)
     # Before and after of each surviving finding, in rank order, once the backward pass has
     # settled the set: a term it dropped must not stay in the numbers of those ranked after it

@@ -128,6 +128,17 @@ def test_two_effects_both_found(concealed):
     assert cut[0] >= max(cut[1:]), cut
 
 
+def test_rank_one_holds_most_of_the_energy_mismatch(concealed):
+    """A regen cap acts in a few hard brakes with large 10 s power errors; on power error alone it
+    ranked above a cold-weather rolling loss that held five times the residual energy (a new
+    user's seed 12: trip MAPE 5.2 -> 4.1 % for the cap, 4.1 -> 0.7 % for the rolling loss)."""
+    case = concealed(("rolling_temperature", "regen_power_limit"), 12)
+    assert set(case.names) >= {"rolling_temperature", "regen_power_limit"}, case.names
+    assert case.names[0] == "rolling_temperature", case.names
+    f = case.report["findings"]
+    assert all(x["heldout_after"]["trip_energy_mape_pct"] < x["heldout_before"]["trip_energy_mape_pct"] for x in f)
+
+
 def test_report_follows_the_contract(concealed):
     case = concealed(("auxiliary_load",))
     r = case.report
