@@ -172,10 +172,13 @@ def _cmd_diagnose(args) -> int:
         return 1
     # before the work, not after it: a report that cannot be written is found out at once
     for flag, out in (("--json", args.json), ("--markdown", args.markdown)):
-        if out and not Path(out).resolve().parent.is_dir():
-            print(f"evpipe diagnose: {flag} {out}: folder {Path(out).resolve().parent} does not exist", file=sys.stderr)
+        if not out:
+            continue
+        folder = Path(out).resolve().parent
+        if not folder.is_dir():
+            print(f"evpipe diagnose: {flag} {out}: folder {folder} does not exist", file=sys.stderr)
             return 2
-        if out and (Path(out).is_dir() or not os.access(Path(out).resolve().parent, os.W_OK)):
+        if Path(out).is_dir() or not os.access(folder, os.W_OK):
             print(f"evpipe diagnose: {flag} {out}: not a file this user can write", file=sys.stderr)
             return 2
     try:

@@ -140,15 +140,11 @@ def _process_file(path: Path, read_file, known: dict[tuple[str, str], str], task
         fr.status = "quarantined"
         fr.message = f"{exc.rule}: {exc.reason}"
         fr.rows_in = _count_rows(path)
-        trips = getattr(exc, "trips", None) or []
-        if trips:  # the file says which trips it held: each is named, so a query by trip finds it
-            for v, t, n in trips:
-                fr.quarantine.append({"vehicle_id": v, "trip_id": t, "rule": exc.rule, "reason": exc.reason, "n_rows": n})
-            rest = fr.rows_in - sum(n for _, _, n in trips)  # rows without a key, a cut last line
-            if rest > 0:
-                fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": rest})
-        else:
-            fr.quarantine.append({"vehicle_id": None, "trip_id": None, "rule": exc.rule, "reason": exc.reason, "n_rows": fr.rows_in})
+        # where the file says which trips it held, each is named, so a query by trip finds it;
+        # rows without a key (or a cut last line, or all rows when no trip is known) go unnamed
+        rest = fr.rows_in - sum(n for _, _, n in exc.trips)
+        for v, t, n in [*exc.trips, *([(None, None, rest)] if rest > 0 or not exc.trips else [])]:
+            fr.quarantine.append({"vehicle_id": v, "trip_id": t, "rule": exc.rule, "reason": exc.reason, "n_rows": n})
         return fr
     fr.rows_in = frame.height + rejects.n_dropped
     fr.message = "; ".join(rejects.notes)

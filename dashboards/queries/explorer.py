@@ -43,16 +43,16 @@ def parse_trip_key(trip_key: str | None) -> tuple[str, str] | None:
     return (vehicle_id, trip_id) if vehicle_id and trip_id else None
 
 
-def trip_from_search(search: str | None) -> str | None:
-    """The trip key of a URL query such as ``?trip=EV01/T002`` (or ``?trip=EV01%2FT002``), else None."""
-    values = parse_qs((search or "").lstrip("?")).get("trip")
-    return values[0] if values and parse_trip_key(values[0]) else None
-
-
 def raw_trip_from_search(search: str | None) -> str | None:
     """The ``trip`` value of a URL query as given, well-formed or not (None when absent or empty)."""
     values = parse_qs((search or "").lstrip("?")).get("trip")
     return values[0] if values and values[0] else None
+
+
+def trip_from_search(search: str | None) -> str | None:
+    """The trip key of a URL query such as ``?trip=EV01/T002`` (or ``?trip=EV01%2FT002``), else None."""
+    raw = raw_trip_from_search(search)
+    return raw if parse_trip_key(raw) else None
 
 
 def vehicles(db_path: Path) -> pl.DataFrame:

@@ -37,7 +37,7 @@ def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarr
     n_bad = int((bad_u | bad_i).sum())
     # say which: a value missing from the log (or nulled by the reader as unparseable) is not
     # an outlier, and the detail must not send the reader looking for one
-    n_missing = int((~np.isfinite(np.asarray(voltage_v, float)) | ~np.isfinite(np.asarray(current_a, float))).sum())
+    n_missing = int((~np.isfinite(u) | ~np.isfinite(i)).sum())
     u[bad_u] = np.nan
     i[bad_u | bad_i] = np.nan  # power needs both: a bad voltage makes the current's sample unusable too
     u[bad_i] = np.nan
@@ -45,22 +45,15 @@ def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarr
     i, fi = interpolate_nans(i, t_s)
     repaired = fu | fi
     if n_bad:
+        parts = [f"{n_missing} with voltage or current missing"] if n_missing else []
+        if n_bad > n_missing:
+            parts.append(f"{n_bad - n_missing} with voltage outside {VOLTAGE_MIN_V:g}-{VOLTAGE_MAX_V:g} V or >{VOLTAGE_JUMP_FRACTION:.0%} from its neighbours, or |current| > {CURRENT_MAX_A:g} A")
         events.append(
             CleaningEvent(
                 "battery_outlier",
                 "repaired",
                 n_bad,
-                "; ".join(
-                    part
-                    for part in (
-                        f"{n_missing} with voltage or current missing" if n_missing else "",
-                        f"{n_bad - n_missing} with voltage outside {VOLTAGE_MIN_V:g}-{VOLTAGE_MAX_V:g} V or >{VOLTAGE_JUMP_FRACTION:.0%} from its neighbours, or |current| > {CURRENT_MAX_A:g} A"
-                        if n_bad > n_missing
-                        else "",
-                    )
-                    if part
-                )
-                + "; interpolated",
+                "; ".join(parts) + "; interpolated",
             )
         )
     return u, i, repaired, events

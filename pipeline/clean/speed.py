@@ -125,16 +125,14 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
     return v, repaired, events
 
 
-def speed_cutoff_hz(speed_mps: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[float, float]:
-    """(cut-off [Hz], measured speed noise sd [m/s]) of a trip's speed filter (``lowpass_cutoff_hz``)."""
-    noise = speed_noise_sd_mps(np.asarray(speed_mps, float), segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
-    return lowpass_cutoff_hz(sample_rate_hz, noise), noise
+def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent, float]:
+    """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0; (speed, event, cut-off [Hz]).
 
-
-def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent]:
-    """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0."""
+    The cut-off is returned for ``smooth_time_base_s``, which must filter the times alike.
+    """
     v = np.asarray(speed_kmh, dtype=float) / 3.6
-    fc, noise = speed_cutoff_hz(v, segment_id, sample_rate_hz)
+    noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
+    fc = lowpass_cutoff_hz(sample_rate_hz, noise)
     out, n_filtered = _lowpass_by_segment(v, segment_id, fc, sample_rate_hz)
     out = np.clip(out, 0.0, None)
     event = CleaningEvent(
@@ -145,10 +143,10 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
         + (f" (speed noise {noise * 3.6:.2f} km/h sd)" if noise > 0 else "")
         + ", forward-backward (zero phase), per segment",
     )
-    return out, event
+    return out, event, fc
 
 
-def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, cutoff_hz: float | None = None) -> np.ndarray:
+def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """The sample times low-passed like the speed [s], for differentiating the filtered speed.
 
     The speed filter works on the sample index, so it takes out the part of a jittered
@@ -159,13 +157,12 @@ def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: 
     (+1 % of trip energy on an outside 10 Hz fleet). The same zero-phase filter on the
     times gives that regular base; a regular base, or a ramp, passes unchanged.
 
-    ``cutoff_hz`` is the speed's own (``speed_cutoff_hz``): a time base filtered wider
-    than the speed keeps jitter the speed no longer has (at 10 Hz the speed of a noisy
-    log is cut at 0.35 Hz, the default here is 1 Hz).
+    ``cutoff_hz`` is the speed's own (``lowpass_speed_mps`` returns it): a time base
+    filtered wider than the speed keeps jitter the speed no longer has (at 10 Hz the
+    speed of a noisy log is cut at 0.35 Hz, where 1 Hz was used before).
     """
     t = np.asarray(t_s, dtype=float)
-    fc = lowpass_cutoff_hz(sample_rate_hz) if cutoff_hz is None else cutoff_hz
-    out, _ = _lowpass_by_segment(t, segment_id, fc, sample_rate_hz)
+    out, _ = _lowpass_by_segment(t, segment_id, cutoff_hz, sample_rate_hz)
     for a, b in _segments(segment_id):
         if not np.all(np.diff(out[a:b]) > 0):  # steps near zero, irregular logging: the raw times stand
             out[a:b] = t[a:b]
@@ -238,4 +235,4 @@ def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:
 
 
 segments = _segments
-__all__ = ["repair_speed", "lowpass_speed_mps", "speed_cutoff_hz", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]
+__all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]

@@ -80,10 +80,9 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
 
     v_kmh, v_repaired, ev = speed.repair_speed(_col("speed_kmh"), t_s, period)
     events += ev
-    v_mps, ev = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz)
+    v_mps, ev, fc_hz = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz)
     events.append(ev)
     dt_s = integration_steps_s(t_s, segment_id)
-    fc_hz, _ = speed.speed_cutoff_hz(v_kmh / 3.6, segment_id, rate_hz)
     accel = acceleration_mps2(v_mps, speed.smooth_time_base_s(t_s, segment_id, rate_hz, fc_hz), segment_id)
 
     thr, brk, conflict, ev = pedals.neutralise_pedal_overlap(_col("throttle_pct"), _col("brake_pct"), t_s)

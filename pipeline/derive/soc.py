@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pipeline.clean.speed import segments
+
 MIN_RUN_SAMPLES = 3.0
 """Median samples per logged level below which the signal is taken as continuous and left alone."""
 
@@ -84,11 +86,7 @@ def dequantised_soc_pct(t_s: np.ndarray, soc_pct: np.ndarray) -> np.ndarray:
 
 def dequantised_soc_by_trip(t_s: np.ndarray, soc_pct: np.ndarray, trip: np.ndarray) -> np.ndarray:
     """``dequantised_soc_pct`` on each trip of samples stored trip after trip."""
-    trip = np.asarray(trip)
     out = np.asarray(soc_pct, float).copy()
-    if trip.size == 0:
-        return out
-    bounds = np.flatnonzero(np.diff(trip)) + 1
-    for a, b in zip(np.r_[0, bounds], np.r_[bounds, trip.size], strict=True):
+    for a, b in segments(trip):
         out[a:b] = dequantised_soc_pct(t_s[a:b], out[a:b])
     return out

@@ -812,16 +812,16 @@ def _parameter_spans(term, ci: np.ndarray, th, ctx: dict, params_: dict) -> dict
 
 def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups):
     """(coefficients, k x 2 interval) of ``term`` refitted at threshold ``th`` with the rest of the model, or None."""
-    alt_grp, _ = candidate_groups(term, st, th)
-    groups = [alt_grp if gg is grp else gg for gg in current]
-    if not any(gg is alt_grp for gg in groups):
+    i = next((j for j, gg in enumerate(current) if gg is grp), None)
+    if i is None:
         return None
+    groups = list(current)
+    groups[i], _ = candidate_groups(term, st, th)
     coef = sel.fit_groups(groups, rows, blocks)
     se = sel.clustered_se(groups, rows, blocks)
     if se is None:
         return None
     offsets = sel.column_offsets(groups)
-    i = next(j for j, gg in enumerate(groups) if gg is alt_grp)
     c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
     if not np.isfinite(s_).all():
         return None

@@ -192,13 +192,19 @@ def _ragged_rows(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
     return header, bad, rows[bad]
 
 
-def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | None, list[str]]:
-    """The file as read, a CSV's last line cut mid-row left out; (frame, (header, cut line) fields or None, notes on the file)."""
+def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | None, list[str], tuple[int, int] | None]:
+    """The file as read, a CSV's last line cut mid-row left out.
+
+    Returns (frame, (header, cut line) fields or None, notes on the file, ragged): where
+    rows have another field count than the header, ``ragged`` is (header fields, first
+    such data row, 1-based) and the frame holds each row's count in column ``_RAGGED``
+    (0 where it matches).
+    """
     name = path.name.lower()
     notes: list[str] = []
     try:
         if name.endswith(".parquet"):
-            return pl.read_parquet(path), None, notes
+            return pl.read_parquet(path), None, notes, None
         data = _gunzip_salvage(path, notes) if name.endswith(".gz") else path.read_bytes()
         data, cut = _cut_last_line(data)
         source = io.BytesIO(data)
@@ -214,8 +220,8 @@ def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | N
         n_header, ragged, n_fields = _ragged_rows(data)
         if ragged.size and ragged.max() < frame.height:
             frame = frame.with_columns(pl.Series(_RAGGED, np.zeros(frame.height, np.int32)).scatter(ragged, n_fields.astype(np.int32)))
-            notes.append(f"__ragged__{n_header}:{int(ragged[0]) + 1}")
-        return frame, cut, notes
+            return frame, cut, notes, (n_header, int(ragged[0]) + 1)
+        return frame, cut, notes, None
     except (Exception, pl.exceptions.PanicException) as exc:  # polars raises several types for broken files, and panics on some
         raise QuarantineError(path, "file_unreadable", f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
@@ -563,11 +569,9 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
 def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
     """Read one native log file (CSV, CSV.gz or Parquet) into contract columns."""
     path = Path(path)
-    raw, cut, notes = _read_raw(path)
-    ragged_header, first_ragged = next((tuple(int(x) for x in n.removeprefix("__ragged__").split(":")) for n in notes if n.startswith("__ragged__")), (None, None))
-    notes = [n for n in notes if not n.startswith("__ragged__")]
+    raw, cut, notes, ragged = _read_raw(path)
     dropped_ragged = None
-    if ragged_header is not None:
+    if ragged is not None:
         # rows with more or fewer fields than the header: their values cannot be trusted to sit
         # in the right columns (a short row is a line cut mid-file, a long one often an
         # unquoted separator inside a value), so they are dropped as bad rows, by trip
@@ -585,7 +589,8 @@ def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
             v, t = (str(row[i]).strip() if i is not None and i < n and row[i] not in (None, "") else None for i in key_at)
             key = (v, t, "bad_row:field_count") if v and t else (None, None, "bad_row:missing_key")
             rejects.dropped[key] += 1
-        rejects.details["bad_row:field_count"] = f"row with {dropped_ragged[_RAGGED][0]} fields where the header has {ragged_header}: its values cannot be placed in their columns; first at data row {first_ragged}"
+        n_header, first_row = ragged
+        rejects.details["bad_row:field_count"] = f"row with {dropped_ragged[_RAGGED][0]} fields where the header has {n_header}: its values cannot be placed in their columns; first at data row {first_row}"
     if cut:
         names = [c.strip().lower() for c in cut[0]]
         fields = [c.strip() for c in cut[1]]
