@@ -32,6 +32,12 @@ CUTOFF_STEP_HZ = 0.05
 """Noise-adapted cut-offs are rounded down to this step (a few filter designs per fleet, cached)."""
 CUTOFF_NYQUIST_FRACTION = 0.6
 """At low sample rates the cut-off is this fraction of Nyquist, so noise near Nyquist is still cut."""
+FILTER_FROM_HZ = 0.75
+"""Below this rate the speed is not low-passed. A central difference then spans 2.7 s or more,
+which already averages speed noise of 0.5 km/h sd to under 0.05 m/s^2; a filter at 0.6 of
+Nyquist would cut the driving itself (on a simulated fleet logged at 0.2 Hz the baseline's
+trip energy came out 3.5 % low against the truth with the filter, 2.9 % without; at 0.5 Hz
+3.2 % and 2.9 %: the rest is the dynamics between samples, which no filter restores)."""
 NOISE_ADAPTIVE_FROM_HZ = 4.0
 """From this rate on, the speed's second differences are mostly noise (real driving changes
 acceleration by under about 0.06 m/s over 0.25 s), so the noise can be measured."""
@@ -125,12 +131,16 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
     return v, repaired, events
 
 
-def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent, float]:
+def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent, float | None]:
     """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0; (speed, event, cut-off [Hz]).
 
-    The cut-off is returned for ``smooth_time_base_s``, which must filter the times alike.
+    The cut-off is returned for ``smooth_time_base_s``, which must filter the times alike;
+    None below ``FILTER_FROM_HZ``, where the speed is only converted and clipped.
     """
     v = np.asarray(speed_kmh, dtype=float) / 3.6
+    if sample_rate_hz < FILTER_FROM_HZ:
+        detail = f"not filtered at {sample_rate_hz:.2f} Hz (below {FILTER_FROM_HZ} Hz a low-pass would cut the driving, and differences over the long period already average the noise)"
+        return np.clip(v, 0.0, None), CleaningEvent("speed_lowpass", "filtered", 0, detail), None
     noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
     fc = lowpass_cutoff_hz(sample_rate_hz, noise)
     out, n_filtered = _lowpass_by_segment(v, segment_id, fc, sample_rate_hz)
@@ -146,7 +156,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
     return out, event, fc
 
 
-def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, cutoff_hz: float) -> np.ndarray:
+def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, cutoff_hz: float | None) -> np.ndarray:
     """The sample times low-passed like the speed [s], for differentiating the filtered speed.
 
     The speed filter works on the sample index, so it takes out the part of a jittered
@@ -159,9 +169,12 @@ def smooth_time_base_s(t_s: np.ndarray, segment_id: np.ndarray, sample_rate_hz: 
 
     ``cutoff_hz`` is the speed's own (``lowpass_speed_mps`` returns it): a time base
     filtered wider than the speed keeps jitter the speed no longer has (at 10 Hz the
-    speed of a noisy log is cut at 0.35 Hz, where 1 Hz was used before).
+    speed of a noisy log is cut at 0.35 Hz, where 1 Hz was used before). An unfiltered
+    speed (``cutoff_hz`` None) goes with the raw times.
     """
     t = np.asarray(t_s, dtype=float)
+    if cutoff_hz is None:
+        return t.copy()
     out, _ = _lowpass_by_segment(t, segment_id, cutoff_hz, sample_rate_hz)
     for a, b in _segments(segment_id):
         if not np.all(np.diff(out[a:b]) > 0):  # steps near zero, irregular logging: the raw times stand

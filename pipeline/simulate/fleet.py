@@ -23,17 +23,20 @@ an empty list for the null fleet).
 Definitions of the truth (so that tests can re-derive it):
 
 - samples sit at the logged timestamps (jitter included); the driver model steps
-  exactly from one to the next, so ``true_speed_mps`` is the state at each;
+  exactly from one to the next, so ``true_speed_mps`` is the state at each. Below
+  1 Hz the driver and the physics step k = ceil(1 s x rate) times per logged
+  sample (``internal_substeps``) and the log holds every k-th state;
 - ``true_distance_m`` = trapezoidal integral of speed over time;
   ``true_accel_mps2`` = ``numpy.gradient(speed, time)`` (second-order central
-  differences), the quantity the cleaning stage estimates;
+  differences) over the internal steps, the quantity the cleaning stage estimates;
 - ``true_altitude_m`` / ``true_grade_pct`` = terrain.py at ``true_distance_m``;
 - ``power_<term>_w`` sum to ``true_battery_power_w`` sample by sample (forward.py);
   a concealed effect's terms are ``power_<effect id>_<term>_w``;
 - ``effect_power_<effect id>_w`` = battery power with every concealed effect minus
   battery power with all but that one (its marginal share; not part of the sum above);
 - ``true_energy_kwh`` = trapezoidal integral of ``true_battery_power_w`` over the
-  samples of the trip, including those a ``timestamp_gap`` later removes;
+  internal steps of the trip, including those a
+  ``timestamp_gap`` later removes;
 - ``true_soc_pct`` from the pack current (battery.py); the log shows it in 0.5 % steps;
 - mass moved = curb mass (payload is a concealed effect, effects.py).
 
@@ -50,7 +53,7 @@ import datetime as dt
 import json
 import logging
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +220,31 @@ def _time_grid_s(rng: np.random.Generator, config: SimulationConfig, n_trips: in
     jitter = rng.uniform(-1.0, 1.0, (n_trips, n_cols)) * config.timestamp_jitter_frac * period_ms
     jitter[:, 0] = 0.0
     return np.round(nominal + jitter) / 1000.0
+
+
+def internal_substeps(sample_rate_hz: float) -> int:
+    """Internal steps per logged sample: 1 at 1 Hz and faster, else enough for steps of at most 1 s."""
+    return max(1, int(np.ceil(1.0 / sample_rate_hz - 1e-9)))
+
+
+def _logged_steps(truth: dict, logged: dict, time_s: np.ndarray, k: int) -> tuple[dict, dict, np.ndarray]:
+    """Every ``k``-th internal step, as a logger at 1/k of the internal rate records it.
+
+    The last internal step is always logged (a shorter final period). The trip's
+    true energies are integrated over every internal step (a logger's samples of
+    power are a noisy estimate of them); they travel as ``true_energy_j`` / ``true_wheel_energy_j`` (one value).
+    """
+    idx = np.arange(0, time_s.size, k)
+    if idx[-1] != time_s.size - 1:  # the key-off state closes the log, as it closes the trip
+        idx = np.append(idx, time_s.size - 1)
+    end = time_s.size
+    energy = {
+        "true_energy_j": float(np.trapezoid(truth["true_battery_power_w"][:end], time_s[:end])),
+        "true_wheel_energy_j": float(np.trapezoid(truth["true_wheel_power_w"][:end], time_s[:end])),
+    }
+    if k == 1:
+        return {**truth, **energy}, logged, time_s
+    return {**{n: v[idx] for n, v in truth.items()}, **energy}, {n: v[idx] for n, v in logged.items()}, time_s[idx]
 
 
 def _pedals(force_n, speed_mps, mass_kg: float, drive_mode: str, rng: np.random.Generator):
@@ -489,7 +517,11 @@ def simulate_fleet(
         profile, h = draw_terrain(rng_route, p.route_type, p.flat, base)
         terrains.append(profile)
         hilliness.append(h)
-    time_grid = _time_grid_s(rng_drive, config, n_trips)
+    # The driver and the physics step at 1 Hz or faster whatever the logging rate: a car's
+    # dynamics do not depend on its logger, and the driver's speed tracking (gain ~0.5-1 /s)
+    # is unstable on 5 s steps. A slower logger records every k-th state.
+    k = internal_substeps(config.sample_rate_hz)
+    time_grid = _time_grid_s(rng_drive, replace(config, sample_rate_hz=config.sample_rate_hz * k), n_trips)
     drive = drive_trips(
         routes=routes,
         styles=[STYLES[p.driver_style] for p in plans],
@@ -533,6 +565,7 @@ def simulate_fleet(
             effects,
         )
         trip_inputs.append((fleet[p.vehicle_index], inputs))
+        truth, logged, t = _logged_steps(truth, logged, t, k)
         start_us = int(round(p.start_utc.timestamp() * 1e6))
         truths.append(truth)
         loggeds.append(logged)
@@ -658,6 +691,8 @@ def _write_truth(
     )
     truth_columns = {}
     for name in truths[0]:
+        if name in ("true_energy_j", "true_wheel_energy_j"):  # one value per trip, in the trip rows
+            continue
         values = np.concatenate([truth[name] for truth in truths])
         if name == "road_surface_code":
             truth_columns["road_surface"] = _surface_series(values)
@@ -694,10 +729,8 @@ def _write_truth(
                 "n_rows_logged": int(injections[i].row_order.size),
                 "mass_kg": fleet[p.vehicle_index].curb_mass_kg,
                 "true_distance_km": float(truth["true_distance_m"][-1]) / 1000.0,
-                "true_energy_kwh": float(np.trapezoid(truth["true_battery_power_w"], t))
-                / J_PER_KWH,
-                "true_wheel_energy_kwh": float(np.trapezoid(truth["true_wheel_power_w"], t))
-                / J_PER_KWH,
+                "true_energy_kwh": truth["true_energy_j"] / J_PER_KWH,
+                "true_wheel_energy_kwh": truth["true_wheel_energy_j"] / J_PER_KWH,
                 "true_elevation_gain_m": float(np.sum(np.clip(alt_steps, 0.0, None))),
                 "true_elevation_loss_m": float(np.sum(np.clip(-alt_steps, 0.0, None))),
                 "hilliness": hilliness[i],

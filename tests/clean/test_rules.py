@@ -220,6 +220,23 @@ def test_cutoff_adapts_to_the_measured_speed_noise(rate_hz):
     assert "cut-off 1.00 Hz" in clean, clean  # a clean signal keeps the driving's full bandwidth
 
 
+@pytest.mark.parametrize("rate_hz", [0.2, 0.5])
+def test_speed_logged_slower_than_0_75_hz_is_not_low_passed(rate_hz):
+    """A log at 0.2 Hz changes speed by several m/s between samples as the car drives; a
+    low-pass at 0.6 of Nyquist takes that driving out (and the energy of its accelerations)."""
+    n = int(1800 * rate_hz)
+    t = np.arange(n) / rate_hz
+    speed = 50 + 20 * np.sin(t / 60.0) + 15 * np.sin(t / 9.0)  # km/h: periods of 57 s, near Nyquist at 0.2 Hz
+    cleaned = clean_trip(make_trip(n, rate_hz, speed_kmh=speed))
+    f = cleaned.frame
+    np.testing.assert_allclose(f["speed_mps"].to_numpy(), f["speed_raw_kmh"].to_numpy() / 3.6)
+    event = {e.rule: e for e in cleaned.events}["speed_lowpass"]
+    assert event.n_samples == 0 and "not filtered" in event.detail
+    # the accelerations are the raw central differences, against the raw times
+    v = f["speed_raw_kmh"].to_numpy() / 3.6
+    np.testing.assert_allclose(f["accel_mps2"].to_numpy()[1:-1], (v[2:] - v[:-2]) / (2.0 / rate_hz), rtol=1e-6, atol=1e-9)
+
+
 def test_timestamp_jitter_does_not_become_acceleration_noise():
     """Samples taken at jittered times (12 ms sd at 10 Hz): the speed filter works on the sample
     index, so the acceleration must be taken against a time base filtered the same way; against

@@ -13,7 +13,7 @@ import hashlib
 import io
 import json
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -587,3 +587,30 @@ def test_effects_add_named_terms_through_the_drivetrain():
     np.testing.assert_allclose(extra.battery_power_w - base.battery_power_w, expected, rtol=1e-9)
     with pytest.raises(ValueError, match="twice"):
         forward_power(vehicle, _samples(), (_ConstantEffect(), _ConstantEffect()))
+
+
+# --- logging rate ---------------------------------------------------------------------------
+
+
+def test_a_slow_logger_records_the_driving_of_a_fast_one(tmp_path):
+    """The car's dynamics do not depend on its logger: at 0.2 Hz the log holds every fifth
+    state of the same seed's 1 Hz driving, and the trip energies are the 1 Hz ones.
+
+    (The driver model once stepped on the 5 s log grid, where its speed tracking is unstable:
+    speed swung 0 -> 25 -> 0 m/s between samples.)"""
+    base = SimulationConfig(seed=11, n_vehicles=2, trips_per_vehicle=2, defects=False)
+    fast = simulate_fleet(tmp_path / "fast", base)
+    slow = simulate_fleet(tmp_path / "slow", replace(base, sample_rate_hz=0.2))
+    cols = ["vehicle_id", "trip_id", "timestamp", "true_speed_mps", "true_battery_power_w"]
+    a = pl.read_parquet(fast.truth_dir / "truth_samples.parquet").select(cols)
+    b = pl.read_parquet(slow.truth_dir / "truth_samples.parquet").select(cols)
+    joined = b.join(a, on=["vehicle_id", "trip_id", "timestamp"], suffix="_1hz")
+    assert joined.height == b.height  # every slow sample is a state of the fast run
+    np.testing.assert_array_equal(joined["true_speed_mps"], joined["true_speed_mps_1hz"])
+    np.testing.assert_allclose(joined["true_battery_power_w"], joined["true_battery_power_w_1hz"], rtol=1e-9, atol=1e-6)
+    steps = b.group_by("vehicle_id", "trip_id").agg((pl.col("timestamp").diff().dt.total_milliseconds() / 1000.0).median().alias("period_s"))
+    assert steps["period_s"].to_numpy() == pytest.approx(5.0, abs=0.05)
+    trips_a = pl.read_csv(fast.truth_dir / "truth_trips.csv").sort("vehicle_id", "trip_id")
+    trips_b = pl.read_csv(slow.truth_dir / "truth_trips.csv").sort("vehicle_id", "trip_id")
+    np.testing.assert_allclose(trips_b["true_energy_kwh"], trips_a["true_energy_kwh"], rtol=1e-9)
+    assert (b.group_by("vehicle_id", "trip_id").agg(pl.col("true_speed_mps").sort_by("timestamp").last())["true_speed_mps"] == 0.0).all()
