@@ -217,7 +217,13 @@ def _cmd_checks(args) -> int:
     if not Path(args.db).exists():
         print(f"evpipe checks: {args.db}: no such database", file=sys.stderr)
         return 1
-    failures = run_checks(Path(args.db))
+    from pipeline.store.db import DatabaseLocked
+
+    try:
+        failures = run_checks(Path(args.db))
+    except DatabaseLocked as exc:
+        print(f"evpipe checks: {exc}", file=sys.stderr)
+        return 75
     for name, n in failures.items():
         print(f"{name}: {n} rows" if n else f"{name}: ok")
     return 1 if any(failures.values()) else 0

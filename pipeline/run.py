@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -81,6 +82,7 @@ class RunSummary:
     rows_rejected: int = 0
     samples_repaired: int = 0
     files_still_quarantined: int = 0  # unchanged since an earlier run quarantined them
+    files_removed: int = 0  # read by an earlier run, gone from the folder now
     messages: list[str] = field(default_factory=list)
 
     @property
@@ -277,7 +279,9 @@ def ingest(
     Raises ``store.DatabaseLocked`` when another writer holds the database and
     ``FileNotFoundError`` when ``source_dir`` does not exist.
     """
-    source_dir, db_path = Path(source_dir), Path(db_path)
+    # absolute, so that a file is one row of source_files however the folder was named (a
+    # relative path from another working directory re-read every file as new)
+    source_dir, db_path = Path(os.path.abspath(source_dir)), Path(db_path)
     if not source_dir.exists():
         raise FileNotFoundError(f"{source_dir}: no such file or directory")
     discover, _, read_vehicles = _reader(source)
@@ -293,11 +297,19 @@ def ingest(
         started = dt.datetime.now(dt.UTC)
         files = discover(source_dir)
         summary.files_seen = len(files)
+        # files of this folder that an earlier run read and that are gone now: marked removed
+        # (their trips stay), so that source_files says what is there and a deleted broken file
+        # is no longer listed as quarantined
+        present = {str(p) for p in files}
+        root_prefix = str(source_dir) + os.sep
+        gone = [p for p in state.files if p not in present and p not in state.removed_files and (p == str(source_dir) or p.startswith(root_prefix))]
         vehicles, warnings = read_vehicles(source_dir)
         summary.messages += warnings
 
         batch: list[FileResult] = []
-        touched: list[tuple[str, int, int, str, str]] = []  # unchanged files whose mtime moved, with the status they keep
+        # unchanged files whose mtime moved, with the status they keep; removed files
+        touched: list[tuple[str, int, int, str, str]] = [(p, *state.files[p][:3], "removed") for p in gone]
+        summary.files_removed = len(gone)
         batch_n = 0
         first = True
         bar = _Progress(len(files), progress)
@@ -329,7 +341,7 @@ def ingest(
             stat = path.stat()
             prev = state.files.get(str(path))
             still_quarantined = str(path) in state.quarantined_files
-            if still_quarantined and retry_quarantined:
+            if (still_quarantined and retry_quarantined) or str(path) in state.removed_files:  # a removed file back: read afresh
                 tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, file_digest(path)))
                 continue
             if prev and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns:
@@ -417,6 +429,10 @@ def watch(
     return code
 
 
+def _n(k: int, noun: str) -> str:
+    return f"{k} {noun}" + ("" if k == 1 else "s")
+
+
 def format_summary(s: RunSummary, db_path: Path) -> str:
     lines = [
         f"ingestion run {s.run_id} into {db_path}",
@@ -424,6 +440,8 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
         f"  trips   {s.trips_new} new, {s.trips_replaced} replaced, {s.trips_unchanged} unchanged, {s.trips_rejected} rejected",
         f"  samples {s.rows_in} rows read: {s.rows_stored} stored, {s.rows_unchanged} already stored, {s.rows_rejected} rejected; {s.samples_repaired} repaired",
     ]
+    if s.files_removed:
+        lines.append(f"  removed {_n(s.files_removed, 'file')} read by an earlier run {'is' if s.files_removed == 1 else 'are'} no longer in the folder (their trips stay; source_files marks {'it' if s.files_removed == 1 else 'them'} removed)")
     if s.files_still_quarantined:
         lines.append(f"  still   {s.files_still_quarantined} files quarantined by an earlier run and unchanged since (fix or remove them)")
     lines += [f"  note: {m}" for m in s.messages]

@@ -249,7 +249,10 @@ def connect_readonly(
         if memory_limit:
             con.execute(f"set memory_limit = '{memory_limit}'")
     try:
-        con.execute(f"attach '{str(db_path).replace(chr(39), chr(39) * 2)}' as {alias} (read_only)")
+        try:
+            con.execute(f"attach '{str(db_path).replace(chr(39), chr(39) * 2)}' as {alias} (read_only)")
+        except duckdb.IOException as exc:
+            raise _held_elsewhere(db_path, exc) or exc from None
         con.execute(f"use {alias}")
         for name in PARQUET_VIEWS:
             con.execute(parquet_view_sql(name, db_path, view_kind="temp"))
@@ -257,6 +260,25 @@ def connect_readonly(
         con.close()
         raise
     return _Attached(con, alias) if lock_down else con
+
+
+def _held_elsewhere(db_path: Path, exc: duckdb.IOException) -> DatabaseLocked | None:
+    """DatabaseLocked for DuckDB's own lock conflict (another program has the file open read-write), else None.
+
+    evpipe never holds the live file open, but a user's ``duckdb.connect(path)``
+    (read-write by default) locks every other process out of it, readers included.
+    """
+    text = str(exc)
+    if "lock" not in text.lower():
+        return None
+    import re
+
+    m = re.search(r"held in (.+?) \(PID (\d+)\)", text)
+    who = f"{m.group(1)}, pid {m.group(2)}" if m else "another process"
+    return DatabaseLocked(
+        f"{db_path}: another program has the database open for writing ({who}), which locks every other "
+        "process out of it; close that connection (readers can use duckdb.connect(path, read_only=True)), then try again"
+    )
 
 
 class _Attached:

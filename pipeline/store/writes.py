@@ -21,6 +21,7 @@ class StoreState:
     trips: dict[tuple[str, str], str]  # (vehicle_id, trip_id) -> content hash
     samples_files: set[str]
     quarantined_files: set[str] = field(default_factory=set)  # files whose last ingestion quarantined them
+    removed_files: set[str] = field(default_factory=set)  # files gone from their folder at an earlier run
 
 
 def load_state(db_path: Path) -> StoreState:
@@ -35,7 +36,8 @@ def load_state(db_path: Path) -> StoreState:
         con.close()
     files = {p: (s, m, d) for p, s, m, d, _ in file_rows}
     quarantined = {p for p, *_, status in file_rows if status == "quarantined"}
-    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined)
+    removed = {p for p, *_, status in file_rows if status == "removed"}
+    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined, removed)
 
 
 def remove_orphan_samples(db_path: Path, state: StoreState) -> int:
@@ -137,7 +139,8 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
 
     # This writer holds the lock, so another run still marked running was killed.
     con.execute("update ingestion_runs set status = 'interrupted' where status = 'running' and run_id <> ?", [run_id])
-    status = "running" if not final else ("partial" if (summary.files_quarantined or summary.trips_rejected) else "ok")
+    # the exit status's own rule: a file still quarantined from an earlier run keeps the run partial
+    status = "running" if not final else ("partial" if summary.exit_code != 0 else "ok")
     s = summary
     con.execute(
         """insert or replace into ingestion_runs values (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)""",

@@ -6,7 +6,7 @@ create table if not exists ingestion_runs (
     run_id              bigint primary key,
     started_at          timestamptz not null,
     finished_at         timestamptz,
-    status              varchar not null,       -- running | ok | partial (some files quarantined) | interrupted
+    status              varchar not null,       -- running | ok | partial (exit 3: files or trips quarantined, by this run or by an earlier one and unchanged since) | interrupted
     source              varchar not null,       -- adapter: native, bmw-i3-tum, ...
     root                varchar not null,
     files_seen          integer default 0,
@@ -42,7 +42,8 @@ create table if not exists ingested_files (
     message         varchar
 );
 
--- source_files: the last seen state of every file, for incremental ingestion.
+-- source_files: the last seen state of every file (absolute path), for incremental ingestion.
+-- status: ingested | unchanged | quarantined | removed (gone from the folder at run last_run_id; its trips stay).
 create table if not exists source_files (
     source_file     varchar primary key,
     size_bytes      bigint,

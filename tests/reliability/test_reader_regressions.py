@@ -163,6 +163,33 @@ def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
     assert run.ingest(src, db, progress=False).exit_code == run.EXIT_OK
 
 
+def test_source_files_says_what_is_in_the_folder_however_it_is_named(tmp_path, monkeypatch):
+    """A deleted broken file is marked removed (not listed as quarantined for ever); the same folder
+    named relatively from another working directory is the same files, not new ones."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    (src / "good.csv").write_bytes(GOOD_CSV)
+    broken = src / "broken.csv"
+    broken.write_bytes(b"\x00\xff garbage,no,header\n1,2\n")
+    db = tmp_path / "fleet.duckdb"
+    assert run.ingest(src, db, progress=False).exit_code == run.EXIT_PARTIAL
+    monkeypatch.chdir(tmp_path)
+    again = run.ingest(Path("logs"), db, progress=False)  # relative, from elsewhere
+    assert (again.files_unchanged, again.files_ingested, again.rows_unchanged) == (2, 0, 0)
+    assert q(db, "select count(*) from source_files") == [(2,)]
+    broken.unlink()
+    gone = run.ingest(src, db, progress=False)
+    assert (gone.files_removed, gone.exit_code) == (1, run.EXIT_OK)
+    assert "1 file read by an earlier run is no longer in the folder" in run.format_summary(gone, db)
+    assert q(db, "select status from source_files where source_file like '%broken.csv'") == [("removed",)]
+    assert q(db, "select count(*) from source_files where status = 'quarantined'") == [(0,)]
+    assert q(db, "select status from ingestion_runs order by run_id") == [("partial",), ("partial",), ("ok",)]
+    assert run.ingest(src, db, progress=False).files_removed == 0  # said once
+    (src / "good.csv").rename(src / "good_moved.csv")  # back under another name: its trip is unchanged
+    moved = run.ingest(src, db, progress=False)
+    assert (moved.files_removed, moved.files_ingested, moved.trips_unchanged, moved.trips_new) == (1, 1, 1, 0)
+
+
 def test_a_dropped_row_is_located_in_its_file(tmp_path):
     text = csv_bytes(make_trip(60)).decode().splitlines()
     fields = text[0].split(",")

@@ -161,6 +161,30 @@ def test_second_writer_exits_with_lock_message(tmp_path):
     assert run.ingest(src, db).trips_new == 2
 
 
+def test_database_held_open_read_write_by_another_program_is_a_lock_not_a_crash(tmp_path):
+    """A user's ``duckdb.connect(path)`` (read-write by default) in another process locks every other
+    process out of the file. ingest, fit and diagnose exit 75 (try again later) with one line naming
+    that process; they used to end in a DuckDB IOException traceback, exit 1."""
+    src = write_fleet(tmp_path / "logs", n_files=1)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", f"import duckdb, sys; c = duckdb.connect({str(db)!r}); print('open', flush=True); sys.stdin.read()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "open"
+        for cmd in (["ingest", str(src), "--db", str(db), "--no-progress"], ["fit", "--db", str(db)], ["diagnose", "--db", str(db)], ["checks", "--db", str(db)]):
+            res = subprocess.run([*EVPIPE, *cmd], capture_output=True, text=True, timeout=120)
+            assert res.returncode == run.EXIT_LOCKED, (cmd, res.stderr)
+            assert "Traceback" not in res.stderr
+            assert f"pid {holder.pid}" in res.stderr and "open for writing" in res.stderr, res.stderr
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    assert run.ingest(src, db).files_unchanged == 1  # once it is closed, the next run goes through
+
+
 def test_killed_run_leaves_a_published_state_and_rerun_completes(tmp_path):
     """SIGKILL during a run of one-file batches: the database is always a whole published batch."""
     src = write_fleet(tmp_path / "logs", n_files=8, trips_per_file=2)
