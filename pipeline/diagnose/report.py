@@ -95,7 +95,12 @@ def markdown_summary(d) -> str:
             lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)
     if top.height:
-        lines += ["", "Where the residual energy sat before the findings (driving phase): " + ", ".join(f"{r['bin']} {r['share_before_pct']:.0f} %" for r in top.to_dicts())]
+        lines += [
+            "",
+            "Where the residual energy sat before the findings (driving phase; shares of |measured - baseline| summed sample by sample, "
+            "so that over- and under-prediction do not cancel; net kWh in parentheses): "
+            + ", ".join(f"{r['bin']} {r['share_before_pct']:.0f} % ({r['residual_kwh_before']:+.2f} kWh)" for r in top.to_dicts()),
+        ]
     return "\n".join(lines) + "\n"
 
 

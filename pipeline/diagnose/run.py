@@ -700,7 +700,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     from pipeline.diagnose.locate import residual_locations
 
-    locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=oof[of_sample], of_sample=of_sample, blocks_dur=blocks.dur)
+    # "after" is the diagnosed model's residual: with no finding that is the baseline itself (oof
+    # still holds the base re-fit, which only serves to judge candidates fairly)
+    after_corr = oof[of_sample] if findings else np.zeros(samples.height)
+    locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=after_corr, of_sample=of_sample, blocks_dur=blocks.dur)
     return Diagnosis(
         dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not findings else findings[0].before, findings=findings,
         final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,

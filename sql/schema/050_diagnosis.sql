@@ -20,6 +20,12 @@ create table if not exists diagnosis_findings (
 );
 
 -- diagnosis_locations: where the residual energy sits, before and after the findings.
+-- residual_kwh_*: net (signed) measured - model energy of the bin's samples with battery data, the model
+-- being the per-sample baseline of sample_predictions (fitted on every trip, as the trip explorer shows
+-- it; trip_predictions' 'baseline' rows are held out, so their sums differ) and, after, that baseline plus
+-- the findings' correction (equal to before when nothing was found).
+-- share_*_pct: the bin's share of the absolute residual energy, |measured - model| summed sample by
+-- sample, so that over- and under-prediction in one bin do not cancel.
 create table if not exists diagnosis_locations (
     dimension               varchar not null,   -- phase, speed_band, soc_band, temperature_band, surface, road_condition, heading, vehicle, trip, route_position
     bin                     varchar not null,

@@ -32,6 +32,27 @@ def test_null_fleet_yields_no_findings(concealed, seed):
     case = concealed((), seed)
     assert case.report["findings"] == []
     assert case.key == []
+    # nothing added: "after" is the baseline's own residual (it once held the base re-fit that
+    # only serves to judge candidates, so the dashboard's "after (diagnosed)" bars moved with no finding)
+    loc = case.diagnosis.locations
+    np.testing.assert_allclose(loc["residual_kwh_after"], loc["residual_kwh_before"])
+    np.testing.assert_allclose(loc["share_after_pct"], loc["share_before_pct"])
+
+
+def test_residual_after_the_findings_is_what_the_diagnosed_trips_leave(concealed):
+    """Summed over a dimension's bins, the residual after the findings is measured minus the stored
+    'diagnosed' energy of the battery trips, and before, measured minus the per-sample baseline."""
+    case = concealed(("regen_low_speed_cutoff",), 1)
+    phase = case.diagnosis.locations.filter(pl.col("dimension") == "phase")
+    diag = pl.DataFrame(case.diagnosis.trip_rows).filter((pl.col("model") == "diagnosed") & pl.col("energy_kwh_measured").is_not_null())
+    after = float((diag["energy_kwh_measured"] - diag["energy_kwh_predicted"]).sum())
+    assert float(phase["residual_kwh_after"].sum()) == pytest.approx(after, abs=1e-6 + 1e-6 * abs(after))
+    before = run_query(
+        case.db,
+        "select sum((s.battery_power_w - p.power_baseline_w) * s.dt_s) / 3.6e6 from samples s join sample_predictions p using (vehicle_id, trip_id, sample_index) "
+        "join trips t using (vehicle_id, trip_id) where t.has_battery_data and s.battery_power_w is not null",
+    ).item()
+    assert float(phase["residual_kwh_before"].sum()) == pytest.approx(before, rel=1e-6)
 
 
 @pytest.mark.parametrize(
