@@ -38,14 +38,24 @@ def _cmd_ingest(args) -> int:
         if args.every < 1.0:
             print(f"evpipe ingest: --every {args.every:g} s: use at least 1 s between rounds", file=sys.stderr)
             return 2
+        import signal
+
+        got = []
+
+        def _stop(signum, _frame):  # a service manager stops with SIGTERM: end as Ctrl-C does
+            got.append(signum)
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, _stop)
         try:
             return run.watch(
                 Path(args.source_dir), Path(args.db), args.every, source=args.source, lock_timeout_s=args.lock_timeout, max_runs=args.max_runs,
                 executor=executor, batch_files=args.batch_files, retry_quarantined=args.retry_quarantined,
             )
         except KeyboardInterrupt:
-            print("evpipe ingest: stopped", file=sys.stderr)
-            return 130
+            # an interrupted batch was never published: the database is the last whole batch
+            print("evpipe ingest: stopped" + (" (SIGTERM)" if got else ""), file=sys.stderr)
+            return 143 if got else 130
         except (FileNotFoundError, ValueError) as exc:
             print(f"evpipe ingest: {exc}", file=sys.stderr)
             return run.EXIT_FAILED
@@ -67,10 +77,37 @@ def _cmd_ingest(args) -> int:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
         return run.EXIT_FAILED
     print(run.format_summary(summary, Path(args.db)))
+    guess = _matching_source(Path(args.source_dir), args.source) if (summary.files_seen == 0 or summary.files_quarantined) else None
     if summary.files_seen == 0:
         hint = "*.csv, *.csv.gz and *.parquet trip logs" if args.source == "native" else f"the files the {args.source} adapter reads"
-        print(f"evpipe ingest: warning: no trip-log file found under {args.source_dir} (looked for {hint}; is --source right?)", file=sys.stderr)
+        others = [p for p in Path(args.source_dir).rglob("*") if p.is_file()] if Path(args.source_dir).is_dir() else []
+        print(f"evpipe ingest: {'error' if others else 'warning'}: no trip-log file found under {args.source_dir} (looked for {hint}; "
+              + (f"these files look like the {guess} data set: pass --source {guess})" if guess else "is --source right?)"), file=sys.stderr)
+        if others:  # files are there but none is read: a misconfigured job, which cron must hear of
+            return run.EXIT_FAILED
+    elif guess:
+        print(f"evpipe ingest: hint: the quarantined files look like the {guess} data set: pass --source {guess}", file=sys.stderr)
     return summary.exit_code
+
+
+def _matching_source(folder: Path, source: str) -> str | None:
+    """The input format (native or an adapter) that reads the first file it finds under ``folder``, if not ``source``."""
+    from pipeline.ingest import native
+    from pipeline.ingest.adapters import ADAPTERS
+
+    if not folder.is_dir():
+        return None
+    readers = {"native": (native.discover, lambda f: native.read_file(f)[0])} | {n: (a.discover, a.read_file) for n, a in ADAPTERS.items()}
+    for name, (discover, read) in readers.items():
+        if name == source:
+            continue
+        try:
+            files = discover(folder)
+            if files and read(files[0]).height:
+                return name
+        except Exception:  # not this format
+            continue
+    return None
 
 
 def _cmd_sql(args) -> int:

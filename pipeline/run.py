@@ -443,7 +443,7 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
     if s.files_removed:
         lines.append(f"  removed {_n(s.files_removed, 'file')} read by an earlier run {'is' if s.files_removed == 1 else 'are'} no longer in the folder (their trips stay; source_files marks {'it' if s.files_removed == 1 else 'them'} removed)")
     if s.files_still_quarantined:
-        lines.append(f"  still   {s.files_still_quarantined} files quarantined by an earlier run and unchanged since (fix or remove them)")
+        lines.append(f"  still   {_n(s.files_still_quarantined, 'file')} quarantined by an earlier run and unchanged since (fix or remove {'it' if s.files_still_quarantined == 1 else 'them'})")
     lines += [f"  note: {m}" for m in s.messages]
     if s.files_still_quarantined:
         lines.append(f"  see: evpipe sql --db {db_path} \"select source_file, last_run_id from source_files where status = 'quarantined'\"")

@@ -73,6 +73,10 @@ def _bars(effects: tuple[Effect, ...], kind: str, name: str, colour: str) -> go.
     )
 
 
+MIN_EXPOSURE_KM = 10.0
+"""A surface or road condition is drawn only with at least this much driving on it in the selection."""
+
+
 def effects_figure(effects: SurfaceEffects | None, grouping: str) -> go.Figure:
     """Raw vs normalised consumption per surface (levels) or extra per road condition (vs dry), with 95 % CIs."""
     if effects is None:
@@ -82,6 +86,18 @@ def effects_figure(effects: SurfaceEffects | None, grouping: str) -> go.Figure:
     rows = effects.surfaces if grouping == "surface" else effects.conditions
     if not rows:
         return empty_figure(f"No {grouping} shares in this selection")
+    # A surface driven for a few km is in the regression (the shares must add up to one) but its
+    # coefficient rests on those km alone: 55 kWh/100 km +- 100 said nothing but looked like a result.
+    floor_km = MIN_EXPOSURE_KM
+    # and a consumption level whose interval reaches 0 kWh/100 km says nothing about that surface
+    def says_nothing(e) -> bool:
+        low = e.adjusted_low if (effects.adjusted and e.adjusted_low is not None) else e.raw_low
+        return grouping == "surface" and low <= 0.0
+
+    hidden = [e for e in rows if (e.exposure_km < floor_km or says_nothing(e)) and not (e.raw_low == e.raw_high == 0.0)]
+    rows = tuple(e for e in rows if e not in hidden)
+    if not rows:
+        return empty_figure(f"Too little driving on any single {grouping} in this selection (each under {floor_km:.0f} km)")
     traces = [_bars(rows, "raw", "raw (shares only)", "#9ECAE9")]
     if effects.adjusted:
         traces.append(
@@ -101,9 +117,11 @@ def effects_figure(effects: SurfaceEffects | None, grouping: str) -> go.Figure:
     fig.update_layout(
         template=TEMPLATE,
         height=380,
-        margin={"t": 70},
+        margin={"t": 95 if hidden else 70},
         barmode="group",
-        title={"text": f"{title}<br><sup>{effects.n_trips:,} trips; {effects.note}</sup>"},
+        title={"text": f"{title}<br><sup>{effects.n_trips:,} trips; {effects.note}"
+               + (f"<br>not shown (under {floor_km:.0f} km driven, or an interval reaching 0): " + ", ".join(f"{e.name} ({e.exposure_km:.1f} km)" for e in hidden) if hidden else "")
+               + "</sup>"},
         legend={"orientation": "h", "y": -0.2},
     )
     fig.update_xaxes(title=LABELS[grouping].replace("main ", ""))

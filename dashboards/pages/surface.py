@@ -33,6 +33,17 @@ METHOD = (
 NO_TRIPS = "No trips with battery data and logged road surface shares match these filters."
 
 
+def no_trips_message(con, params: list) -> str:
+    """Why there is nothing to show: no battery trips in the selection, or none that logs a surface."""
+    n_battery, n_surface = queries.coverage(con, params)
+    if n_battery and not n_surface:
+        return (
+            f"None of the {n_battery} trips with battery data here logs a road surface<br>"
+            "(the optional road_surface column is empty), so there is nothing to compare."
+        )
+    return NO_TRIPS
+
+
 def layout(db_path):
     controls = [
         dcc.RadioItems(
@@ -90,9 +101,10 @@ def distribution_outputs(db_path, vehicle_id, start, end, grouping="surface"):
     if grouping not in ("surface", "condition"):
         raise ValueError(f"unknown grouping {grouping!r}")
     with base.session(db_path) as con:
-        quantiles = queries.distribution(con, base.page_filters(vehicle_id, start, end))
-    if quantiles.height == 0:
-        return figures.empty_figure(NO_TRIPS)
+        params = base.page_filters(vehicle_id, start, end)
+        quantiles = queries.distribution(con, params)
+        if quantiles.filter(quantiles["grouping"] == grouping).height == 0:
+            return figures.empty_figure(no_trips_message(con, params))
     return figures.distribution(quantiles, grouping)
 
 
@@ -101,9 +113,11 @@ def effects_outputs(db_path, vehicle_id, start, end):
     if not base.database_ready(db_path):
         return figures.empty_figure(NO_DATABASE), figures.empty_figure(NO_DATABASE), NO_DATABASE
     with base.session(db_path) as con:
-        trips = queries.trips(con, base.page_filters(vehicle_id, start, end))
-    if trips.height == 0:
-        return figures.empty_figure(NO_TRIPS), figures.empty_figure(NO_TRIPS), NO_TRIPS
+        params = base.page_filters(vehicle_id, start, end)
+        trips = queries.trips(con, params)
+        message = no_trips_message(con, params) if trips.height == 0 else None
+    if message:
+        return figures.empty_figure(message), figures.empty_figure(message), message.replace("<br>", " ")
     effects = surface_effects(
         trips["kwh_per_100km"].to_numpy(),
         trips.select(f"share_{s}_pct" for s in ROAD_SURFACES).to_numpy(),

@@ -15,3 +15,9 @@ def trips(con, params: list) -> pl.DataFrame:
 def distribution(con, params: list) -> pl.DataFrame:
     """Raw consumption quantiles per dominant surface and per dominant road condition."""
     return frame(con, "surface_distribution", params)
+
+
+def coverage(con, params: list) -> tuple[int, int]:
+    """(trips with battery data and a consumption, those of them with logged surface shares)."""
+    row = frame(con, "surface_coverage", params).row(0)
+    return int(row[0]), int(row[1])

@@ -39,7 +39,7 @@ def report_dict(d) -> dict:
 
 
 def _num(v) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
+    return "null (no data)" if v is None else (f"{v:.4g}" if isinstance(v, float) else str(v))
 
 
 def _parameter_text(params: dict, intervals: dict) -> str:

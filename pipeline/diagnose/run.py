@@ -571,10 +571,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
+            # a column with no fitted data (no battery trip warmer than the cooling onset, say)
+            # leaves its coefficient at 0 by default, not by measurement: its parameters are null
+            unsupported = ~(grp.X[rows] != 0).any(axis=0) if rows.size else np.ones(len(term.names), bool)
+            unknown = _unidentified_parameters(term, th, [n for n, u in zip(term.names, unsupported, strict=True) if u])
             if term.effect == "auxiliary_load":
                 params_ |= _constant_aux(current, [coef_of[id(gg)] for gg in current], aux_col)
+            for name_p in unknown:
+                params_[name_p] = None
             intervals = {}
             ci = coef_ci.get(id(grp))
+            if ci is not None:
+                ci = np.where(unsupported[:, None], c[:, None], ci)  # a null parameter has no interval to give
             if ci is not None and np.isfinite(ci).all():
                 spans = _parameter_spans(term, ci, th, ctx, params_)
                 # A threshold is itself uncertain (its profile interval): the coefficients'
@@ -591,7 +599,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                     c_alt, ci_alt = alt
                     p_alt = term.parameters(dict(zip(term.names, c_alt.tolist(), strict=True)), th_alt, ctx)
                     for name_p, (lo_v, hi_v) in _parameter_spans(term, ci_alt, th_alt, ctx, p_alt).items():
-                        if name_p in spans:
+                        if name_p in spans and name_p not in unknown:
                             spans[name_p] = (min(spans[name_p][0], lo_v), max(spans[name_p][1], hi_v))
                 for name_p, (lo_v, hi_v) in spans.items():
                     val = params_[name_p]
@@ -610,10 +618,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         trip_contrib = np.bincount(btrip, weights=np.abs(np.nan_to_num(contrib)) * blocks.dur, minlength=n_trips)
         top = [trip_keys[i] for i in np.argsort(-trip_contrib)[: min(10, int((trip_contrib > 0.05 * trip_contrib.max()).sum()) if trip_contrib.max() > 0 else 0)]]
         explanation = term.explanation(params_) if not term.per_trip else term.explanation({})
+        if not term.per_trip and unknown:
+            explanation += "; " + _unidentified_note(term, th, unknown, st.temp_c[batt_s])
         if not term.per_trip:
             # A coefficient held at a bound other than "absent" (0) says the term's shape does not
             # fit this data well: its parameters then describe the bound, not the car.
-            at_bound = [f"{n} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
+            at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
         else:
@@ -813,6 +823,36 @@ def _parameter_spans(term, ci: np.ndarray, th, ctx: dict, params_: dict) -> dict
     return out
 
 
+REPORTED_AS = {"share_lost": "share_of_regen_lost"}
+"""Coefficient names as the report's parameters call them (for messages that name a coefficient)."""
+
+
+def _unidentified_parameters(term, th, names: list[str]) -> list[str]:
+    """The reported parameters that rest on coefficients ``names`` with no fitted data."""
+    if not names:
+        return []
+    if term.effect == "auxiliary_load":
+        heat_c, cool_c = th
+        out = []
+        if "heating_w_per_k" in names:
+            out += ["heating_w_per_k", "aux_power_w_at_0c"] + (["aux_power_w_at_20c"] if heat_c > 20.0 else [])
+        if "cooling_w_per_k" in names:
+            out += ["cooling_w_per_k", "aux_power_w_at_30c"] + (["aux_power_w_at_20c"] if cool_c < 20.0 else [])
+        return list(dict.fromkeys(out))
+    return []
+
+
+def _unidentified_note(term, th, unknown: list[str], temp_c: np.ndarray) -> str:
+    t = temp_c[np.isfinite(temp_c)]
+    if term.effect == "auxiliary_load" and "cooling_w_per_k" in unknown:
+        warm = f"the warmest sample with battery data is {t.max():.1f} degC" if t.size else "no sample with battery data logs a temperature"
+        return f"no trip with battery data was warmer than the cooling onset ({th[1]:g} degC; {warm}), so the cooling load cannot be estimated: {', '.join(unknown)} are null"
+    if term.effect == "auxiliary_load" and "heating_w_per_k" in unknown:
+        cold = f"the coldest sample with battery data is {t.min():.1f} degC" if t.size else "no sample with battery data logs a temperature"
+        return f"no trip with battery data was colder than the heating onset ({th[0]:g} degC; {cold}), so the heating load cannot be estimated: {', '.join(unknown)} are null"
+    return f"{', '.join(unknown)} rest on no fitted data and are null"
+
+
 def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups):
     """(coefficients, k x 2 interval) of ``term`` refitted at threshold ``th`` with the rest of the model, or None."""
     i = next((j for j, gg in enumerate(current) if gg is grp), None)
@@ -826,6 +866,7 @@ def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_grou
         return None
     offsets = sel.column_offsets(groups)
     c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
+    s_ = np.where(~(groups[i].X[rows] != 0).any(axis=0), 0.0, s_)  # a column with no data: its parameters are null
     if not np.isfinite(s_).all():
         return None
     return c, np.column_stack([c - 1.96 * s_, c + 1.96 * s_])
@@ -851,7 +892,8 @@ def _round(d: dict) -> dict:
         if isinstance(v, dict):
             out[k] = {kk: round(float(vv), 2) for kk, vv in v.items()}
         elif isinstance(v, float | np.floating):
-            out[k] = float(f"{float(v):.4g}")
+            # a bounded estimate at its bound of 0 comes back as solver noise (1.8e-11 W)
+            out[k] = 0.0 if abs(float(v)) < 1e-6 else float(f"{float(v):.4g}")
         else:
             out[k] = v
     return out

@@ -244,7 +244,7 @@ TERMS: tuple[Term, ...] = (
         "regen_low_speed_cutoff", _cutoff, ("share_lost",), ((0.0, 1.2),), "shift", "v",
         grid=tuple(float(x) / 2 for x in range(8, 51)), threshold_name="cutoff_speed_kmh",
         active=_braking_below,
-        parameters=lambda c, th, ctx: {"cutoff_speed_kmh": th},
+        parameters=lambda c, th, ctx: {"cutoff_speed_kmh": th, "share_of_regen_lost": c["share_lost"]},
         explanation=lambda p: f"braking below {p['cutoff_speed_kmh']:.1f} km/h returns no energy; the baseline assumed recovery down to standstill",
     ),
     Term(
@@ -258,7 +258,7 @@ TERMS: tuple[Term, ...] = (
         "regen_power_limit", _power_cap, ("share_lost",), ((0.0, 1.2),), "shift", "columns",
         grid=tuple(float(x) for x in (*range(5, 61, 2), 65, 70, 80, 90, 100)), threshold_name="max_regen_power_kw",
         active=lambda st, cap: -st.regen_battery_w > cap * 1000.0,
-        parameters=lambda c, th, ctx: {"max_regen_power_kw": th},
+        parameters=lambda c, th, ctx: {"max_regen_power_kw": th, "share_of_regen_lost": c["share_lost"]},
         explanation=lambda p: f"regenerative braking is capped at {p['max_regen_power_kw']:.0f} kW at the battery; the baseline recovered hard braking in full",
     ),
     Term(

@@ -153,7 +153,10 @@ def _cut_last_line(data: bytes) -> tuple[bytes, tuple[list[str], list[str]] | No
 def _csv_fields(line: bytes) -> list[str]:
     """The fields of one CSV line (quotes honoured, a byte-order mark and CR removed)."""
     text = line.decode("utf-8", "replace").lstrip("\ufeff").rstrip("\r")
-    return next(csv.reader([text]), [])
+    try:
+        return next(csv.reader([text]), [])
+    except csv.Error:  # a stray carriage return inside the line (binary garbage): plain commas then
+        return text.split(",")
 
 
 _RAGGED = "__evpipe_fields__"

@@ -241,7 +241,27 @@ def stale_fit_reason(con) -> str | None:
         return f"{n_after} trip(s) ingested after the last fit"
     if n_now != n_fitted:
         return f"the last fit covered {n_fitted} trips, the database now holds {n_now}"
+    changed = _vehicle_table_changes(con)
+    if changed:
+        return f"the vehicle table changed since the last fit ({', '.join(changed[:5])}{', ...' if len(changed) > 5 else ''})"
     return None
+
+
+def _vehicle_table_changes(con) -> list[str]:
+    """``vehicle parameter`` of every table value that differs from the one the last fit used."""
+    has = {r[0] for r in con.execute("select table_name from duckdb_tables() where table_name in ('vehicle_parameters', 'vehicles')").fetchall()}
+    if has != {"vehicle_parameters", "vehicles"}:
+        return []
+    used = con.execute(
+        "select vehicle_id, parameter, table_value from vehicle_parameters where fit_id = (select max(fit_id) from vehicle_parameters)"
+    ).fetchall()
+    rows = {r["vehicle_id"]: r for r in con.sql("select * from vehicles").pl().to_dicts()}
+    out = []
+    for vid, name, was in used:
+        now = parameters_from_vehicle_row(rows.get(vid) or {})[name]
+        if (was is None) != (now is None) or (was is not None and not np.isclose(was, now, rtol=1e-9, atol=0.0)):
+            out.append(f"{vid} {name} {'blank' if was is None else f'{was:g}'} -> {'blank' if now is None else f'{now:g}'}")
+    return out
 
 
 def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s: float = 0.0, seed: int = 0) -> FitSummary:
@@ -400,6 +420,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     power_pred_oof = {"baseline": np.full(samples.height, np.nan), "physics_residual": np.full(samples.height, np.nan)}
 
     # ---- out-of-fold predictions for trips with battery data
+    folds_without_correction = 0
     for f in range(k_folds if k_folds > 1 else 0):
         params_f = {}
         for vid, vd in vdata.items():
@@ -414,6 +435,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         test_blocks = np.flatnonzero(block_fold == f)
         table_f = res.BlockTable(table.features, table.feature_names, np.where(block_fold >= 0, resid_block, np.nan), table.duration_s, table.trip_key, blk)
         model = res.fit_correction(table_f, train_blocks, seed)
+        folds_without_correction += model is None
         corr_block = np.zeros(n_blocks)
         corr_block[test_blocks] = res.predict_correction(model, table_f, test_blocks)
         power_pred_oof["physics_residual"][test_s] = phys_f[test_s] + corr_block[blk][test_s]
@@ -434,6 +456,15 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     table_all = res.BlockTable(table.features, table.feature_names, np.where(block_fold >= 0, resid_block, np.nan), table.duration_s, table.trip_key, blk)
     model = res.fit_correction(table_all, np.flatnonzero(block_fold >= 0), seed)
     corr = res.predict_correction(model, table_all, np.arange(n_blocks))[blk] if n_blocks else np.zeros(0)
+    if folds_without_correction or model is None:
+        # said, not left for a reader to find: physics_residual equal to baseline looks like a bug
+        where = [f"{folds_without_correction} of {k_folds} folds"] if folds_without_correction else []
+        where += ["the final fit (trips without battery data)"] if model is None else []
+        out.warnings.append(
+            f"physics_residual: the learned correction did not improve held-out trips' energy (by {100 * res.MIN_GAIN:.0f} % of its squared error) "
+            f"without raising their power error in {' and '.join(where)}; there physics_residual is its physics part alone, which is the baseline "
+            "unless auxiliary power or motor torque is logged"
+        )
     full = {"baseline": base, "physics_residual": phys + corr}
     regression_fit = None
     if (trip_usable & (trip_fold >= 0)).sum() >= 4:

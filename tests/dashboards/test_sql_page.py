@@ -35,6 +35,21 @@ def test_preset_shows_the_same_rows_as_duckdb(analysed_db, preset):
     assert got == [tuple(_cell(v) for v in r) for r in expected]  # the same rows, as the table shows them
 
 
+def test_steepest_climbs_are_over_distance_not_time(analysed_db):
+    """A car standing on a slope for a minute held its last grade and ranked first when the
+    grade was averaged over time; over distance driven, and for minutes of 200 m or more."""
+    from pipeline.store.query import run_query
+
+    rows = run_query(analysed_db, queries.preset_text("03_steepest_stretches")).to_dicts()
+    assert len(rows) == 5 and all(r["distance_m"] >= 200 for r in rows)
+    top = rows[0]
+    samples = run_query(analysed_db, f"select * from samples where vehicle_id = '{top['vehicle_id']}' and trip_id = '{top['trip_id']}'", max_rows=10**6)
+    minute = samples.filter(samples["timestamp"].dt.truncate("1m") == top["minute"])
+    step = (minute["speed_mps"] * minute["dt_s"]).to_numpy()
+    assert top["distance_m"] == pytest.approx(step.sum(), abs=0.5)
+    assert top["grade_pct"] == pytest.approx(float((minute["grade_pct"].to_numpy() * step).sum() / step.sum()), abs=0.05)
+
+
 @pytest.mark.parametrize("query", ["CREATE TABLE x AS SELECT 1", "COPY trips TO '/tmp/x.csv'", "select * from read_csv('/etc/passwd')", "select 1; select 2"])
 def test_writing_or_escaping_query_is_refused_with_a_clear_message(analysed_db, query):
     columns, data, message = sql_outputs(analysed_db, query)

@@ -73,6 +73,41 @@ def test_small_fleet_and_empty_states(analysed_db, tmp_path):
     assert "No data yet" in msg
 
 
+def test_little_driven_surfaces_are_not_drawn_and_a_fleet_without_surfaces_says_so(analysed_db, tmp_path):
+    """A surface with a few km in the selection is named in the subtitle, not drawn as a bar of
+    55 +- 100 kWh/100 km; a database whose trips log no surface says that, not "match these filters"."""
+    import shutil
+
+    import duckdb
+
+    from dashboards.figures.surface import MIN_EXPOSURE_KM
+    from pipeline.store.query import run_query
+
+    _, surf, _, _ = surface_outputs(analysed_db, "", None, None, "surface")
+    km = dict(run_query(analysed_db, "select 'highway', sum(distance_km * share_highway_pct) / 100 from trips where has_battery_data union all "
+                        "select 'cobblestone', sum(distance_km * share_cobblestone_pct) / 100 from trips where has_battery_data union all "
+                        "select 'city_smooth', sum(distance_km * share_city_smooth_pct) / 100 from trips where has_battery_data union all "
+                        "select 'rural_smooth', sum(distance_km * share_rural_smooth_pct) / 100 from trips where has_battery_data union all "
+                        "select 'rural_coarse', sum(distance_km * share_rural_coarse_pct) / 100 from trips where has_battery_data").rows())
+    floor = MIN_EXPOSURE_KM
+    drawn = set(surf.data[0].x)
+    assert drawn and all(km[name] >= floor for name in drawn)
+    assert all(low > 0 for low, _, _ in surf.data[0].customdata)  # no level whose interval reaches 0
+    little = {n for n, v in km.items() if v and 0 < v < floor}
+    for name in little:
+        assert name not in drawn and name in surf.layout.title.text
+    assert set(km) - drawn - {n for n, v in km.items() if not v} <= {n for n in km if n in surf.layout.title.text}  # every hidden one is named
+
+    db = tmp_path / "nosurface.duckdb"
+    shutil.copy(analysed_db, db)
+    con = duckdb.connect(str(db))
+    con.execute("update trips set " + ", ".join(f"share_{s}_pct = null" for s in ("highway", "city_smooth", "rural_smooth", "rural_coarse", "cobblestone")))
+    con.close()
+    dist, surf, cond, summary = surface_outputs(db, "", None, None, "surface")
+    assert "logs a road surface" in summary and "match these filters" not in summary
+    assert "logs a road surface" in dist.layout.annotations[0].text
+
+
 @pytest.mark.browser
 def test_surface_in_a_real_browser(dash_duo, analysed_db):
     dash_duo.start_server(create_app(analysed_db), host="127.0.0.1")

@@ -305,3 +305,21 @@ def test_report_numbers_are_the_ones_sql_gives(concealed, conceal):
             assert below["heldout_before"] == above["heldout_after"]
     else:
         assert rep["final"] == rep["baseline"]
+
+
+def test_a_winter_fleet_reports_the_heater_and_says_cooling_cannot_be_known(concealed):
+    """No trip warmer than the cooling onset: the cooling slope and the load at 30 degC are null
+    and said to be unknowable (they were reported as 0 W/K, and every interval went missing
+    because the empty column's interval was not finite)."""
+    case = concealed(("auxiliary_load",), 1, start_date="2026-11-20", span_days=75)
+    assert case.names and case.names[0] == "auxiliary_load", case.names
+    f = case.finding("auxiliary_load")
+    p, truth = f["parameters"], case.truth("auxiliary_load")
+    warmest = run_query(case.db, "select max(s.ambient_temp_c) from samples s join trips t using (vehicle_id, trip_id) where t.has_battery_data").item()
+    assert warmest < p["cooling_above_c"]
+    assert p["cooling_w_per_k"] is None and p["aux_power_w_at_30c"] is None
+    assert "cooling load cannot be estimated" in f["explanation"]
+    assert p["aux_power_w_at_0c"] == pytest.approx(truth["aux_power_w_at_0c"], rel=0.15)
+    lo, hi = f["evidence"]["intervals_95pct"]["heating_w_per_k"]
+    assert lo <= p["heating_w_per_k"] <= hi
+    assert "aux_power_w_at_0c" in f["evidence"]["intervals_95pct"]

@@ -70,3 +70,31 @@ def test_a_database_without_battery_data_is_refused_with_a_reason(fleet, tmp_pat
         diagnose(db)
     r = subprocess.run([sys.executable, "-m", "pipeline.cli", "diagnose", "--db", str(db)], capture_output=True, text=True)
     assert r.returncode == 1 and "nothing to diagnose" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_changed_vehicle_table_makes_the_fit_stale(fleet, tmp_path):
+    """A corrected curb mass in vehicles.csv: ingest stores it, and the next diagnosis re-fits
+    with it (it used to diagnose against the fit of the old mass, unremarked)."""
+    from pipeline.models.fit import stale_fit_reason
+    from pipeline.store.db import connect_readonly
+
+    _, sim = fleet
+    src = tmp_path / "inbox"
+    shutil.copytree(sim.out_dir, src)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    fit(db)
+    table = pl.read_csv(src / "vehicles.csv", infer_schema_length=0)
+    old = float(table.filter(pl.col("vehicle_id") == "EV02")["curb_mass_kg"].item())
+    table.with_columns(pl.when(pl.col("vehicle_id") == "EV02").then(pl.lit(str(old - 400.0))).otherwise(pl.col("curb_mass_kg")).alias("curb_mass_kg")).write_csv(src / "vehicles.csv")
+    assert run.ingest(src, db, progress=False).files_ingested == 0  # no log changed
+    con = connect_readonly(db)
+    try:
+        reason = stale_fit_reason(con)
+    finally:
+        con.close()
+    assert reason is not None and f"EV02 mass_kg {old:g} -> {old - 400:g}" in reason, reason
+    diagnose(db)
+    assert run_query(db, "select count(*) from fit_runs").item() == 2
+    used = run_query(db, "select value from vehicle_parameters where vehicle_id = 'EV02' and parameter = 'mass_kg' and fit_id = 2").item()
+    assert used == pytest.approx(old - 400.0)

@@ -496,3 +496,25 @@ def test_bmw_trip_missing_from_overview_is_an_adapter_error(tmp_path):
 def test_drive_cycle_bom_file_reads_its_first_column():
     frame = cycles.read_file(folder("drive-cycles-fastsim") / "wltc_3b.csv")
     assert frame["timestamp"][0] == cycles.CYCLE_START_UTC
+
+
+def test_the_wrong_source_is_named_and_a_folder_nothing_reads_fails(tmp_path):
+    """Native on the BMW folder quarantines every file (exit 3) and says which --source reads it;
+    the BMW adapter on the Peugeot folder reads nothing at all: exit 1 (it was 0, so a
+    misconfigured nightly job looked fine), with the matching --source named."""
+    import subprocess
+    import sys
+
+    def ingest(*args):
+        return subprocess.run([sys.executable, "-m", "pipeline.cli", "ingest", *args, "--db", str(tmp_path / f"{len(list(tmp_path.iterdir()))}.duckdb"), "--no-progress"], capture_output=True, text=True, timeout=300)
+
+    native_on_bmw = ingest(str(folder("bmw-i3-tum")))
+    assert native_on_bmw.returncode == 3
+    assert "look like the bmw-i3-tum data set: pass --source bmw-i3-tum" in native_on_bmw.stderr
+    bmw_on_peugeot = ingest(str(folder("peugeot-e208-carscanner")), "--source", "bmw-i3-tum")
+    assert bmw_on_peugeot.returncode == 1
+    assert "error: no trip-log file found" in bmw_on_peugeot.stderr and "pass --source peugeot-e208-carscanner" in bmw_on_peugeot.stderr
+    empty = tmp_path / "inbox"
+    empty.mkdir()
+    nothing_yet = ingest(str(empty))
+    assert nothing_yet.returncode == 0 and "warning: no trip-log file found" in nothing_yet.stderr  # an empty inbox is no error

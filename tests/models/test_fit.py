@@ -73,3 +73,31 @@ def test_regression_coefficients_readable_with_sql(fitted_fleet):
     terms = {t for t, *_ in coef}
     assert "const" in terms and "mean_moving_speed_kmh" in terms
     assert all(lo <= est <= hi for _, est, lo, hi in coef)
+
+
+def test_a_dropped_correction_is_said(tmp_path):
+    """On a small fleet the learned correction of physics_residual does not generalise and is left
+    out (physics_residual then equals baseline): `fit` says so in its notes and fit_runs.message,
+    instead of leaving identical columns for a user to puzzle over."""
+    import subprocess
+    import sys
+
+    from pipeline import run
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+    from pipeline.store.query import run_query
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=5, n_vehicles=3, trips_per_vehicle=5, conceal=("auxiliary_load",)))
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    res = subprocess.run([sys.executable, "-m", "pipeline.cli", "fit", "--db", str(db)], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    same = run_query(
+        db,
+        "select count(*) from trip_predictions b join trip_predictions p using (vehicle_id, trip_id) "
+        "where b.model = 'baseline' and p.model = 'physics_residual' and b.energy_kwh_measured is not null "
+        "and abs(b.energy_kwh_predicted - p.energy_kwh_predicted) < 1e-9",
+    ).item()
+    assert same > 0  # this fleet is one where it happens
+    message = run_query(db, "select message from fit_runs order by fit_id desc limit 1").item()
+    assert "physics_residual: the learned correction did not improve held-out trips" in message
+    assert "physics_residual: the learned correction did not improve" in res.stdout

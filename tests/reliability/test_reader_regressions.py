@@ -155,7 +155,7 @@ def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
     assert first.files_quarantined == 1 and first.exit_code == run.EXIT_PARTIAL
     again = run.ingest(src, db, progress=False)
     assert (again.files_unchanged, again.files_still_quarantined, again.exit_code) == (2, 1, run.EXIT_PARTIAL)
-    assert "still   1 files quarantined" in run.format_summary(again, db)
+    assert "still   1 file quarantined" in run.format_summary(again, db)
     broken.touch()  # same bytes, new mtime: still the broken file
     time_moved = run.ingest(src, db, progress=False)
     assert (time_moved.files_still_quarantined, time_moved.exit_code) == (1, run.EXIT_PARTIAL)

@@ -266,6 +266,23 @@ def test_watch_picks_up_new_files_between_rounds(tmp_path):
     assert r.returncode == 1 and "Traceback" not in r.stderr
 
 
+def test_watch_stops_cleanly_on_sigterm(tmp_path):
+    """A service manager stops the watcher with SIGTERM: it ends as Ctrl-C does (one line, exit
+    143, the last published batch intact), not with the shell's bare "Terminated"."""
+    src = write_fleet(tmp_path / "logs", n_files=2)
+    db = tmp_path / "fleet.duckdb"
+    proc = subprocess.Popen([*EVPIPE, "ingest", str(src), "--db", str(db), "--watch", "--every", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (db.exists() and q(db, "select count(*) from ingestion_runs where status <> 'running'")[0][0]):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "stopped (SIGTERM)" in err and "Traceback" not in err
+    assert q(db, "select count(*) from trips") == [(4,)]
+    assert all(v == 0 for v in run_checks(db).values())
+
+
 def test_duration_parser():
     from pipeline.cli import parse_duration_s
 
