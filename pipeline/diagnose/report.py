@@ -86,7 +86,7 @@ def markdown_summary(d) -> str:
             f"- where: {x.where}; {x.share_pct:.0f} % of the unexplained energy, most on {', '.join(x.trips[:5]) or 'all trips'}",
             f"- parameters (95 % interval): {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
-            f"- evidence: held-out gain {x.gain_pct:.1f} % against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
+            f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
             "",
         ]
     if d.findings:

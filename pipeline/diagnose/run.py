@@ -583,6 +583,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             ci = coef_ci.get(id(grp))
             if ci is not None:
                 ci = np.where(unsupported[:, None], c[:, None], ci)  # a null parameter has no interval to give
+                # the estimate is bounded (no negative heater, no share above its cap): so is its interval
+                ci = np.clip(ci, np.array([b[0] for b in term.bounds])[:, None], np.array([b[1] for b in term.bounds])[:, None])
             if ci is not None and np.isfinite(ci).all():
                 spans = _parameter_spans(term, ci, th, ctx, params_)
                 # A threshold is itself uncertain (its profile interval): the coefficients'
@@ -597,6 +599,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                     if alt is None:
                         continue
                     c_alt, ci_alt = alt
+                    ci_alt = np.clip(ci_alt, np.array([b[0] for b in term.bounds])[:, None], np.array([b[1] for b in term.bounds])[:, None])
                     p_alt = term.parameters(dict(zip(term.names, c_alt.tolist(), strict=True)), th_alt, ctx)
                     for name_p, (lo_v, hi_v) in _parameter_spans(term, ci_alt, th_alt, ctx, p_alt).items():
                         if name_p in spans and name_p not in unknown:
@@ -659,6 +662,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     Xu = block_cols(np.column_stack([num(c) for c in UFEATURES]))
     remaining = y - np.nan_to_num(sc_folds.pred)
     un = find_unexplained(Xu, UFEATURES, remaining, blocks, n_trips, seed)
+    from pipeline.diagnose.locate import residual_locations
+
+    # "after" is the diagnosed model's residual: with no finding that is the baseline itself (oof
+    # still holds the base re-fit, which only serves to judge candidates fairly)
+    oof = sc_folds.pred
+    after_corr = oof[of_sample] if findings else np.zeros(samples.height)
+    locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=after_corr, of_sample=of_sample, blocks_dur=blocks.dur)
     if un is not None:
         corr = ", ".join(f"{k} (r = {v:+.2f})" for k, v in un["correlates_with"].items())
         resid_trip = np.bincount(btrip, weights=np.abs(np.nan_to_num(remaining)) * blocks.dur, minlength=n_trips)
@@ -668,7 +678,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 effect="unexplained", rank=len(findings) + 1,
                 explanation=f"residual structure that no catalogue effect explains remains; it correlates with {corr or 'none of the logged conditions'}",
                 parameters={"correlates_with": un["correlates_with"]}, intervals={}, share_pct=round(un["gain_pct"], 1),
-                where="see diagnosis_locations (share_after_pct) for where the remaining residual sits", trips=top,
+                where=_remaining_where(locations), trips=top,
                 before=final_metrics, after=final_metrics, null_gain_pct=round(un["null_gain_pct"], 2), gain_pct=round(un["gain_pct"], 2), p_value=float(f"{un['p_value']:.3g}"),
             )
         )
@@ -708,12 +718,6 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         "power_diagnosed_w": base + corr_block[of_sample],
     })
 
-    from pipeline.diagnose.locate import residual_locations
-
-    # "after" is the diagnosed model's residual: with no finding that is the baseline itself (oof
-    # still holds the base re-fit, which only serves to judge candidates fairly)
-    after_corr = oof[of_sample] if findings else np.zeros(samples.height)
-    locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=after_corr, of_sample=of_sample, blocks_dur=blocks.dur)
     return Diagnosis(
         dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not findings else findings[0].before, findings=findings,
         final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
@@ -755,6 +759,7 @@ def _context(vp: dict[str, VehicleParameters], st: State) -> dict:
         # the fleet mean above is no vehicle's load where they differ (an outside fleet: 900 / 350 / 500 W)
         "aux_w_by_vehicle": {vid: float(p.auxiliary_power_w) for vid, p in sorted(vp.items())},
         "cr": float(np.mean([p.rolling_coefficient for p in vp.values()])) if vp else 0.0,
+        "cr_by_vehicle": {vid: float(p.rolling_coefficient) for vid, p in sorted(vp.items())},
         "altitude_m": float(np.median(z)) if z.size else 0.0,
     }
 
@@ -886,11 +891,23 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
+def _remaining_where(locations: pl.DataFrame) -> str:
+    """Where the residual left after the findings concentrates: the largest bin of each condition, by share of |residual|."""
+    parts = []
+    for dim in ("phase", "speed_band", "temperature_band", "surface", "road_condition", "heading"):
+        d = locations.filter((pl.col("dimension") == dim) & (pl.col("bin") != "unknown")).sort("share_after_pct", descending=True)
+        if d.height >= 2:  # one bin says nothing about where
+            top = d.row(0, named=True)
+            parts.append(f"{dim.replace('_', ' ')} {top['bin']} {top['share_after_pct']:.0f} %")
+    return "left after the findings, most in: " + (", ".join(parts) if parts else "no one condition") + " (of |residual|; diagnosis_locations has every bin)"
+
+
 def _round(d: dict) -> dict:
     out = {}
     for k, v in d.items():
         if isinstance(v, dict):
-            out[k] = {kk: round(float(vv), 2) for kk, vv in v.items()}
+            # kg and W to 0.01; small quantities (a Cr of 0.0113) to 4 significant digits
+            out[k] = {kk: (round(float(vv), 2) if abs(float(vv)) >= 100 else float(f"{float(vv):.4g}")) for kk, vv in v.items()}
         elif isinstance(v, float | np.floating):
             # a bounded estimate at its bound of 0 comes back as solver noise (1.8e-11 W)
             out[k] = 0.0 if abs(float(v)) < 1e-6 else float(f"{float(v):.4g}")
