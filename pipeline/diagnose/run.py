@@ -654,6 +654,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         )
 
     final_metrics = metrics(sc_folds.pred)
+    _note_mass_signature(findings)
 
     # unexplained: structure left that no catalogue term accounts for
     from pipeline.diagnose.unexplained import FEATURES as UFEATURES
@@ -891,6 +892,34 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
+def _note_mass_signature(findings: list) -> None:
+    """Say so where the accepted terms together look like a curb mass the vehicle table has too low.
+
+    A mass above the table's raises rolling power (in proportion to v) and acceleration power
+    alike, and the same in every trip, which a per-trip payload's null absorbs: it came back
+    from an outside fleet (an 80 kg driver not in curb_mass_kg) as rotational_inertia plus a
+    powertrain loss made of its speed term only, or as that speed term alone.
+    """
+    by = {f.effect: f for f in findings}
+    pt, inertia = by.get("powertrain_loss"), by.get("rotational_inertia")
+    # "speed alone": idle and copper far below a real powertrain's (seed 001: hundreds of W, ~460 W/kN^2)
+    speed_only = pt is not None and pt.parameters.get("speed_w_per_mps", 0.0) > 0.0 and pt.parameters.get("idle_w", 0.0) < 50.0 and pt.parameters.get("copper_w_per_kn2", 0.0) < 25.0
+    if speed_only and inertia is not None:
+        extra = 100.0 * (inertia.parameters["mass_factor"] - 1.0)
+        note = (
+            f"; with rotational_inertia ({extra:.1f} % more mass in acceleration) and a powertrain loss in proportion to speed alone, "
+            f"this is also the signature of a curb mass about {extra:.0f} % above the vehicle table's (a driver or fixed load left out), "
+            "which raises rolling and acceleration power alike: check the table's curb_mass_kg before reading either term as drivetrain physics"
+        )
+        pt.explanation += note
+        inertia.explanation += note
+    elif speed_only:
+        pt.explanation += (
+            "; only its speed term is non-zero, a loss in proportion to v, which is also what a rolling resistance or a curb mass above the "
+            "vehicle table's would give: check the table's rolling_resistance_coefficient and curb_mass_kg before reading it as drivetrain physics"
+        )
+
+
 def _remaining_where(locations: pl.DataFrame) -> str:
     """Where the residual left after the findings concentrates: the largest bin of each condition, by share of |residual|."""
     parts = []
@@ -929,7 +958,7 @@ def _where(term, th) -> str:
         "rotational_inertia": "accelerating and braking samples",
         "powertrain_loss": "standstill and high-torque samples",
         "wheel_slip": "strong accelerations on wet, snowy or icy roads",
-        "payload_mass": "every mass-proportional term, differing by trip",
+        "payload_mass": "the mass-proportional rolling and acceleration terms, differing by trip",
         "wind": "aerodynamic drag at speed, differing by trip and heading",
     }.get(term.effect, "")
 

@@ -180,8 +180,20 @@ def _inertia(st: State, _):
 
 
 def _payload(st: State, _):
+    """Battery power per kg of payload: acceleration and rolling (seed 001 eqs. (1)-(2)), not grade.
+
+    A payload raises the grade force too, but the grade here comes from GPS altitude, whose
+    errors (noise, drift, the smoothing's flattened slopes) sit in the residual in proportion
+    to the grade power itself: a per-trip mass fitted on that column took them up. On an
+    outside fleet with 3 m of slow altitude drift the payload (0-450 kg a trip) was missed and
+    named rotational_inertia and powertrain_loss instead; without the grade part it is found
+    (p 1e-9, trip MAPE 4.4 -> 1.5 %), and on our fleets the per-trip estimates follow the
+    truth more closely (r 0.94 / 0.88 -> 0.97 / 0.96), the inertia and null cells unchanged.
+    (Half the grade part was not enough.) The fleet-wide grade scale of the base model keeps
+    the mean share of the hills.
+    """
     alpha = np.arctan(st.grade_pct / 100.0)
-    per_kg = (st.a + GRAVITY_MPS2 * np.sin(alpha) + GRAVITY_MPS2 * st.cr * np.cos(alpha)) * st.v
+    per_kg = (st.a + GRAVITY_MPS2 * st.cr * np.cos(alpha)) * st.v
     return _col(st.drivetrain(per_kg))
 
 
@@ -245,7 +257,12 @@ TERMS: tuple[Term, ...] = (
         grid=tuple(float(x) / 2 for x in range(8, 51)), threshold_name="cutoff_speed_kmh",
         active=_braking_below,
         parameters=lambda c, th, ctx: {"cutoff_speed_kmh": th, "share_of_regen_lost": c["share_lost"]},
-        explanation=lambda p: f"braking below {p['cutoff_speed_kmh']:.1f} km/h returns no energy; the baseline assumed recovery down to standstill",
+        explanation=lambda p: f"braking below {p['cutoff_speed_kmh']:.1f} km/h returns no energy; the baseline assumed recovery down to standstill"
+        + (
+            f" (only {100 * p['share_of_regen_lost']:.0f} % of the recovery predicted below it is missing: cutoff and share trade off,"
+            " a lower cutoff losing all of it fits about as well, and the cutoff's interval spans that)"
+            if p["share_of_regen_lost"] < 0.75 else ""
+        ),
     ),
     Term(
         "regen_soc_limit", _soc_limit, ("share_lost",), ((0.0, 1.2),), "trip", "soc_pct",
@@ -294,7 +311,12 @@ TERMS: tuple[Term, ...] = (
     Term(
         "rolling_temperature", _rolling_temperature, ("scale",), ((0.0, 4.0),), "trip", "temp_c",
         active=lambda st, _: (st.v > 0.5) & (np.nan_to_num(st.temp_c, nan=20.0) < 15.0),
-        parameters=lambda c, th, ctx: {"cr_at_0c": ctx["cr"] * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)), "cr_at_20c": ctx["cr"], "shape_scale": c["scale"]},
+        # one shape for the fleet on each vehicle's own Cr (cr_at_0c / _20c: at the fleet's mean Cr)
+        parameters=lambda c, th, ctx: {
+            "cr_at_0c": ctx["cr"] * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)), "cr_at_20c": ctx["cr"], "shape_scale": c["scale"],
+            "cr_ratio_0c_to_20c": 1 + c["scale"] * (rolling_temperature_shape(0.0) - 1),
+            "cr_at_0c_by_vehicle": {v: cr * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)) for v, cr in ctx.get("cr_by_vehicle", {}).items()},
+        },
         explanation=lambda p: f"rolling resistance rises in the cold (Cr {p['cr_at_0c']:.4f} at 0 degC vs {p['cr_at_20c']:.4f} at 20 degC, seed 001 eq. (8)); the baseline kept Cr constant",
     ),
     Term(
@@ -333,7 +355,7 @@ TERMS: tuple[Term, ...] = (
     Term(
         "payload_mass", _payload, ("payload_kg",), ((0.0, 2000.0),), "trip", "trip", per_trip=True,
         active=lambda st, _: st.v > 0.5,
-        explanation=lambda p: "trips carry payload the log does not state: every mass-proportional term (rolling, grade, acceleration) is larger than the curb mass gives",
+        explanation=lambda p: "trips carry payload the log does not state: the mass-proportional terms (rolling, acceleration; and grade, which the term leaves to the baseline because GPS grade errors would bias it) are larger than the curb mass gives",
     ),
     Term(
         # A trip's mean wind near the ground rarely passes 10 m/s in either component (a fresh

@@ -323,3 +323,26 @@ def test_a_winter_fleet_reports_the_heater_and_says_cooling_cannot_be_known(conc
     lo, hi = f["evidence"]["intervals_95pct"]["heating_w_per_k"]
     assert lo <= p["heating_w_per_k"] <= hi
     assert "aux_power_w_at_0c" in f["evidence"]["intervals_95pct"]
+
+
+def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
+    """No concealed effect, but the vehicle table's curb masses 6 % low (a driver or a fixed load
+    left out): the extra mass raises rolling and acceleration power alike. The terms that come
+    back (rotational inertia of about the missing 6 %, a powertrain loss in proportion to speed)
+    must say that they are also that signature, so nobody reads them as drivetrain physics."""
+    from pipeline import run
+    from pipeline.diagnose.run import diagnose
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=1, n_vehicles=4, trips_per_vehicle=10))
+    table = pl.read_csv(sim.out_dir / "vehicles.csv", infer_schema_length=0)
+    light = (pl.col("curb_mass_kg").cast(pl.Float64) * 0.94).round(0).cast(pl.Int64).cast(pl.String)
+    table.with_columns(pl.when(pl.col("curb_mass_kg").is_not_null()).then(light).otherwise(None).alias("curb_mass_kg")).write_csv(sim.out_dir / "vehicles.csv")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    by = {f.effect: f for f in d.findings}
+    assert {"powertrain_loss", "rotational_inertia"} <= set(by), list(by)
+    assert by["rotational_inertia"].parameters["mass_factor"] == pytest.approx(1.06, abs=0.02)
+    for name in ("powertrain_loss", "rotational_inertia"):
+        assert "signature of a curb mass about 6 % above the vehicle table's" in by[name].explanation, by[name].explanation
