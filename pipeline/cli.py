@@ -80,11 +80,10 @@ def _cmd_ingest(args) -> int:
     guess = _matching_source(Path(args.source_dir), args.source) if (summary.files_seen == 0 or summary.files_quarantined) else None
     if summary.files_seen == 0:
         hint = "*.csv, *.csv.gz and *.parquet trip logs" if args.source == "native" else f"the files the {args.source} adapter reads"
-        others = [p for p in Path(args.source_dir).rglob("*") if p.is_file()] if Path(args.source_dir).is_dir() else []
-        print(f"evpipe ingest: {'error' if others else 'warning'}: no trip-log file found under {args.source_dir} (looked for {hint}; "
+        level = "error" if summary.files_unread else "warning"
+        print(f"evpipe ingest: {level}: no trip-log file found under {args.source_dir} (looked for {hint}"
+              + (f"; {summary.files_unread} other files are there" if summary.files_unread else "") + "; "
               + (f"these files look like the {guess} data set: pass --source {guess})" if guess else "is --source right?)"), file=sys.stderr)
-        if others:  # files are there but none is read: a misconfigured job, which cron must hear of
-            return run.EXIT_FAILED
     elif guess:
         print(f"evpipe ingest: hint: the quarantined files look like the {guess} data set: pass --source {guess}", file=sys.stderr)
     return summary.exit_code

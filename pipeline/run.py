@@ -83,12 +83,15 @@ class RunSummary:
     samples_repaired: int = 0
     files_still_quarantined: int = 0  # unchanged since an earlier run quarantined them
     files_removed: int = 0  # read by an earlier run, gone from the folder now
+    files_unread: int = 0  # with no log found: files in the folder that no reader of this --source reads
     messages: list[str] = field(default_factory=list)
 
     @property
     def exit_code(self) -> int:
         # a broken file left as it is keeps the run partial: a scheduler watching the status
         # must not see it vanish after the first run
+        if self.files_seen == 0 and self.files_unread:
+            return EXIT_FAILED  # files are there but none is read: a misconfigured job, which cron must hear of
         return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected or self.files_still_quarantined) else EXIT_OK
 
     def add(self, fr: FileResult) -> None:
@@ -223,6 +226,16 @@ def _reconcile(fr: FileResult, known: dict[tuple[str, str], str], task: FileTask
     return fr
 
 
+def _unread_files(folder: Path) -> list[Path]:
+    """Files under ``folder`` a reader could have meant to read: not hidden, not a vehicle table."""
+    if not folder.is_dir():
+        return []
+    return [
+        p for p in folder.rglob("*")
+        if p.is_file() and p.name.lower() not in native.VEHICLE_TABLE_NAMES and not any(part.startswith(".") for part in p.relative_to(folder).parts)
+    ]
+
+
 def _count_rows(path: Path) -> int:
     """Rows of a file that could not be parsed, for the accounting (data lines of a text file)."""
     try:
@@ -302,7 +315,10 @@ def ingest(
         # is no longer listed as quarantined
         present = {str(p) for p in files}
         root_prefix = str(source_dir) + os.sep
-        gone = [p for p in state.files if p not in present and p not in state.removed_files and (p == str(source_dir) or p.startswith(root_prefix))]
+        # (gone from the disk, not merely unread by this --source: another reader may list other files)
+        gone = [p for p in state.files if p not in present and p not in state.removed_files and (p == str(source_dir) or p.startswith(root_prefix)) and not os.path.exists(p)]
+        if not files:
+            summary.files_unread = len(_unread_files(source_dir))
         vehicles, warnings = read_vehicles(source_dir)
         summary.messages += warnings
 

@@ -97,7 +97,7 @@ def effects_figure(effects: SurfaceEffects | None, grouping: str) -> go.Figure:
     hidden = [e for e in rows if (e.exposure_km < floor_km or says_nothing(e)) and not (e.raw_low == e.raw_high == 0.0)]
     rows = tuple(e for e in rows if e not in hidden)
     if not rows:
-        return empty_figure(f"Too little driving on any single {grouping} in this selection (each under {floor_km:.0f} km)")
+        return empty_figure(f"No {grouping} with enough driving in this selection to estimate (under {floor_km:.0f} km, or an interval reaching 0)")
     traces = [_bars(rows, "raw", "raw (shares only)", "#9ECAE9")]
     if effects.adjusted:
         traces.append(

@@ -33,13 +33,15 @@ METHOD = (
 NO_TRIPS = "No trips with battery data and logged road surface shares match these filters."
 
 
-def no_trips_message(con, params: list) -> str:
-    """Why there is nothing to show: no battery trips in the selection, or none that logs a surface."""
-    n_battery, n_surface = queries.coverage(con, params)
-    if n_battery and not n_surface:
+def no_trips_message(con, params: list, needs: tuple[str, ...] = ("surface", "condition")) -> str:
+    """Why there is nothing to show: no battery trips in the selection, or none that logs what ``needs``."""
+    n_battery, n_surface, n_condition = queries.coverage(con, params)
+    missing = [c for c, n in (("surface", n_surface), ("condition", n_condition)) if c in needs and n == 0]
+    if n_battery and missing:
+        cols = " and ".join(f"road_{c}" for c in missing)
         return (
-            f"None of the {n_battery} trips with battery data here logs a road surface<br>"
-            "(the optional road_surface column is empty), so there is nothing to compare."
+            f"None of the {n_battery} trips with battery data here logs {cols}<br>"
+            f"(optional {'columns' if len(missing) > 1 else 'column'}, empty here), so there is nothing to compare."
         )
     return NO_TRIPS
 
@@ -104,7 +106,7 @@ def distribution_outputs(db_path, vehicle_id, start, end, grouping="surface"):
         params = base.page_filters(vehicle_id, start, end)
         quantiles = queries.distribution(con, params)
         if quantiles.filter(quantiles["grouping"] == grouping).height == 0:
-            return figures.empty_figure(no_trips_message(con, params))
+            return figures.empty_figure(no_trips_message(con, params, needs=(grouping,)))
     return figures.distribution(quantiles, grouping)
 
 

@@ -17,7 +17,7 @@ def distribution(con, params: list) -> pl.DataFrame:
     return frame(con, "surface_distribution", params)
 
 
-def coverage(con, params: list) -> tuple[int, int]:
-    """(trips with battery data and a consumption, those of them with logged surface shares)."""
+def coverage(con, params: list) -> tuple[int, int, int]:
+    """(trips with battery data and a consumption, those with logged surface shares, those with condition shares)."""
     row = frame(con, "surface_coverage", params).row(0)
-    return int(row[0]), int(row[1])
+    return int(row[0]), int(row[1]), int(row[2])

@@ -579,6 +579,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 params_ |= _constant_aux(current, [coef_of[id(gg)] for gg in current], aux_col)
             for name_p in unknown:
                 params_[name_p] = None
+            onset_unknown = _unidentified_thresholds(term, unknown)
+            for name_p in onset_unknown:
+                params_[name_p] = None
             intervals = {}
             ci = coef_ci.get(id(grp))
             if ci is not None:
@@ -595,7 +598,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 for th_alt in profile_sets.get(term.effect, []):
                     if th_alt == th:
                         continue
-                    alt = _refit_at_threshold(term, th_alt, grp, current, rows, blocks, st, candidate_groups)
+                    alt = _refit_at_threshold(term, th_alt, grp, current, rows, blocks, st, candidate_groups, unsupported)
                     if alt is None:
                         continue
                     c_alt, ci_alt = alt
@@ -610,9 +613,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                         extra = abs(val) * term.assumed_rel_95[name_p]
                         lo_v, hi_v = val - np.hypot(val - lo_v, extra), val + np.hypot(hi_v - val, extra)
                     intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
-            if term.threshold_name and term.effect in profiles:
+            if term.threshold_name and term.effect in profiles and term.threshold_name not in onset_unknown:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
-            if term.threshold2_name and term.effect in profiles2:
+            if term.threshold2_name and term.effect in profiles2 and term.threshold2_name not in onset_unknown:
                 intervals[term.threshold2_name] = [float(profiles2[term.effect][0]), float(profiles2[term.effect][1])]
         active_s = term.active(st, th) if term.active else np.ones(st.v.size, bool)
         active_b = np.bincount(of_sample, weights=active_s.astype(float) * dt_s, minlength=nb) > 0
@@ -668,7 +671,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # "after" is the diagnosed model's residual: with no finding that is the baseline itself (oof
     # still holds the base re-fit, which only serves to judge candidates fairly)
     oof = sc_folds.pred
-    after_corr = oof[of_sample] if findings else np.zeros(samples.height)
+    found = bool(findings)  # catalogue findings: `unexplained` below models nothing
+    after_corr = oof[of_sample] if found else np.zeros(samples.height)
     locations = residual_locations(samples, p_meas - base, dt_fit, sc_pred_samples=after_corr, of_sample=of_sample, blocks_dur=blocks.dur)
     if un is not None:
         corr = ", ".join(f"{k} (r = {v:+.2f})" for k, v in un["correlates_with"].items())
@@ -680,7 +684,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 explanation=f"residual structure that no catalogue effect explains remains; it correlates with {corr or 'none of the logged conditions'}",
                 parameters={"correlates_with": un["correlates_with"]}, intervals={}, share_pct=round(un["gain_pct"], 1),
                 where=_remaining_where(locations), trips=top,
-                before=final_metrics, after=final_metrics, null_gain_pct=round(un["null_gain_pct"], 2), gain_pct=round(un["gain_pct"], 2), p_value=float(f"{un['p_value']:.3g}"),
+                before=final_metrics if found else baseline_metrics, after=final_metrics if found else baseline_metrics,
+                null_gain_pct=round(un["null_gain_pct"], 2), gain_pct=round(un["gain_pct"], 2), p_value=float(f"{un['p_value']:.3g}"),
             )
         )
     # predictions: out of fold for battery trips, final coefficients for trips without battery data
@@ -702,7 +707,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         else:
             pred_b = float(e_base[i])
             pred_d = float(e_base[i] + e_full[i])
-        if not findings:  # nothing added: the diagnosed model is the stored baseline itself
+        if not found:  # nothing added: the diagnosed model is the stored baseline itself
             pred_d = float(e_stored[i]) if e_stored is not None and np.isfinite(e_stored[i]) else pred_b
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "diagnosed", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_d, "heldout": True})
         trip_rows.append({"vehicle_id": vid, "trip_id": tid, "model": "baseline", "energy_kwh_measured": measured, "energy_kwh_predicted": pred_b, "heldout": True})
@@ -712,7 +717,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # trip's 'diagnosed' energy (battery trips over the samples with measured power, dt_fit;
     # the others over every sample, dt_s).
     corr_block = np.zeros(nb)
-    if findings:
+    if found:
         corr_block = np.where(fold_t[btrip] >= 0, np.where(np.isfinite(oof) & (blocks.dur > 0), oof, 0.0), corr_all_no_trip)
     sample_power = pl.DataFrame({
         "vehicle_id": samples["vehicle_id"], "trip_id": samples["trip_id"], "sample_index": samples["sample_index"],
@@ -720,8 +725,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     })
 
     return Diagnosis(
-        dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not findings else findings[0].before, findings=findings,
-        final=final_metrics if findings else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
+        dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
+        final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
         near_misses=near_misses,
     )
 
@@ -848,19 +853,29 @@ def _unidentified_parameters(term, th, names: list[str]) -> list[str]:
     return []
 
 
+def _unidentified_thresholds(term, unknown: list[str]) -> list[str]:
+    """The onsets of slopes that no data supports: with no sample beyond it, an onset is not measured either."""
+    if term.effect != "auxiliary_load":
+        return []
+    return [n for n, slope in (("heating_below_c", "heating_w_per_k"), ("cooling_above_c", "cooling_w_per_k")) if slope in unknown]
+
+
 def _unidentified_note(term, th, unknown: list[str], temp_c: np.ndarray) -> str:
     t = temp_c[np.isfinite(temp_c)]
     if term.effect == "auxiliary_load" and "cooling_w_per_k" in unknown:
         warm = f"the warmest sample with battery data is {t.max():.1f} degC" if t.size else "no sample with battery data logs a temperature"
-        return f"no trip with battery data was warmer than the cooling onset ({th[1]:g} degC; {warm}), so the cooling load cannot be estimated: {', '.join(unknown)} are null"
+        return f"no trip with battery data was warm enough for the cabin to be cooled ({warm}), so the cooling load and its onset cannot be estimated: {', '.join(unknown)} and cooling_above_c are null"
     if term.effect == "auxiliary_load" and "heating_w_per_k" in unknown:
         cold = f"the coldest sample with battery data is {t.min():.1f} degC" if t.size else "no sample with battery data logs a temperature"
-        return f"no trip with battery data was colder than the heating onset ({th[0]:g} degC; {cold}), so the heating load cannot be estimated: {', '.join(unknown)} are null"
+        return f"no trip with battery data was cold enough for the cabin to be heated ({cold}), so the heating load and its onset cannot be estimated: {', '.join(unknown)} and heating_below_c are null"
     return f"{', '.join(unknown)} rest on no fitted data and are null"
 
 
-def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups):
-    """(coefficients, k x 2 interval) of ``term`` refitted at threshold ``th`` with the rest of the model, or None."""
+def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups, unsupported=None):
+    """(coefficients, k x 2 interval) of ``term`` refitted at threshold ``th`` with the rest of the model, or None.
+
+    None too where a column that has data at the chosen threshold has none at ``th`` (its
+    coefficient would sit at 0 by default and pull the union of intervals to 0)."""
     i = next((j for j, gg in enumerate(current) if gg is grp), None)
     if i is None:
         return None
@@ -872,7 +887,10 @@ def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_grou
         return None
     offsets = sel.column_offsets(groups)
     c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
-    s_ = np.where(~(groups[i].X[rows] != 0).any(axis=0), 0.0, s_)  # a column with no data: its parameters are null
+    empty = ~(groups[i].X[rows] != 0).any(axis=0)
+    if unsupported is not None and (empty & ~unsupported).any():
+        return None
+    s_ = np.where(empty, 0.0, s_)  # a column with no data: its parameters are null
     if not np.isfinite(s_).all():
         return None
     return c, np.column_stack([c - 1.96 * s_, c + 1.96 * s_])

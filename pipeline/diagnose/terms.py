@@ -230,6 +230,11 @@ def _aux(st: State, thresholds):
     return np.column_stack([np.clip(t_heat_c - t, 0.0, None), np.clip(t - t_cool_c, 0.0, None)])
 
 
+def _watts(x) -> str:
+    """A load for a sentence: ``1234 W``, or ``unknown`` where no data supports it (null)."""
+    return "unknown" if x is None else f"{x:.0f} W"
+
+
 def _aux_w(c: dict, th, temp_c: float) -> float:
     """The climate load of the ``auxiliary_load`` term at one temperature [W], above the constant load."""
     return c["heating_w_per_k"] * max(th[0] - temp_c, 0.0) + c["cooling_w_per_k"] * max(temp_c - th[1], 0.0)
@@ -293,7 +298,7 @@ TERMS: tuple[Term, ...] = (
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
             "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),
         },
-        explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({p['aux_power_w_at_0c']:.0f} W at 0 degC, {p['aux_power_w_at_20c']:.0f} W at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
+        explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({_watts(p['aux_power_w_at_0c'])} at 0 degC, {_watts(p['aux_power_w_at_20c'])} at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
     ),
     Term(
         "air_density", _air_density, ("scale",), ((0.0, 3.0),), "trip", "temp_c",

@@ -29,6 +29,8 @@ from threadpoolctl import threadpool_limits
 from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
 
 BLOCK_S = 10.0
+MAX_VEHICLE_FEATURES = 64
+"""Vehicles given an indicator feature (beyond, the learner has only the driving conditions)."""
 NUMERIC = ("speed_mps", "accel_mps2", "grade_pct", "ambient_temp_c", "soc_pct", "aux_power_w")
 
 
@@ -62,6 +64,11 @@ def block_table(samples: pl.DataFrame, residual_w: np.ndarray) -> BlockTable:
         *[(pl.col("road_surface") == s).cast(pl.Float64).alias(f"surface_{s}") for s in ROAD_SURFACES],
         *[(pl.col("road_condition") == s).cast(pl.Float64).alias(f"condition_{s}") for s in ROAD_CONDITIONS],
         *[(pl.col("drive_mode") == s).cast(pl.Float64).alias(f"mode_{s}") for s in DRIVE_MODES],
+        # the vehicle: what its physics leaves unexplained is its own (a constant identified
+        # from its trips, a table value that is off), and a correction learned on one vehicle's
+        # trips was applied to another's (an outside fleet: -22 % on a warm trip of a car whose
+        # table was right, from a van whose identified constant load held the mean heater)
+        *[(pl.col("vehicle_id") == v).cast(pl.Float64).alias(f"vehicle_{v}") for v in sorted(samples["vehicle_id"].unique().to_list())[:MAX_VEHICLE_FEATURES]],
         pl.Series("residual", residual_w),
     ).with_row_index("row")
     names = [c for c in frame.columns if c not in ("row", "trip_key", "segment_id", "block", "dt_s", "residual")]
@@ -71,7 +78,9 @@ def block_table(samples: pl.DataFrame, residual_w: np.ndarray) -> BlockTable:
         .agg(
             pl.col("row"),
             w.sum().alias("duration_s"),
-            *[((pl.col(c) * w).sum() / w.sum()).alias(c) for c in names],
+            # over the samples that have the value: polars' sum skips nulls, so dividing by every
+            # sample's time turned a trip without SOC into SOC 0 % (NaN when none has it)
+            *[((pl.col(c) * w).sum() / w.filter(pl.col(c).is_not_null()).sum()).alias(c) for c in names],
             ((pl.col("residual") * w).sum() / w.sum()).alias("residual"),
         )
         .with_row_index("block_row")
@@ -181,10 +190,10 @@ def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistG
         rng = np.random.default_rng(seed)
         held = set(rng.choice(trips, size=max(1, trips.size // 3), replace=False).tolist())
         is_held = np.array([k in held for k in table.trip_key[use]])
-        probe = new_learner(seed).fit(table.features[use[~is_held]], table.residual_w[use[~is_held]])
+        probe = _fit_on(table, use[~is_held], seed)
         rows_h = use[is_held]
         y = table.residual_w[rows_h]
-        c = probe.predict(table.features[rows_h])
+        c = predict_correction(probe, table, rows_h)
         # Judged on what the model is for: the held-out trips' energy, and not at
         # the cost of their power error.
         _, trip_of = np.unique(table.trip_key[rows_h], return_inverse=True)
@@ -195,12 +204,19 @@ def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistG
         power_ok = np.mean((y - c) ** 2) <= np.mean(y**2)
         if not (energy_ok and power_ok):
             return None
-    model = new_learner(seed)
-    model.fit(table.features[use], table.residual_w[use])
+    return _fit_on(table, use, seed)
+
+
+def _fit_on(table: BlockTable, rows: np.ndarray, seed: int) -> HistGradientBoostingRegressor:
+    """The learner on ``rows``, on the features logged there at all (a channel no trip logs is
+    no information, and scikit-learn cannot bin a column that is all missing)."""
+    cols = np.flatnonzero(~np.isnan(table.features[rows]).all(axis=0))
+    model = new_learner(seed).fit(table.features[np.ix_(rows, cols)], table.residual_w[rows])
+    model.evpipe_columns_ = cols
     return model
 
 
 def predict_correction(model, table: BlockTable, rows: np.ndarray) -> np.ndarray:
     if model is None:
         return np.zeros(rows.size)
-    return model.predict(table.features[rows])
+    return model.predict(table.features[np.ix_(rows, model.evpipe_columns_)])

@@ -41,7 +41,7 @@ class SimulationConfig:
     gps_position_noise_m: float = 2.0
     voltage_noise_v: float = 0.5
     current_noise_a: float = 0.5
-    timestamp_jitter_frac: float = 0.03  # +- share of the sample period
+    timestamp_jitter_frac: float = 0.03  # +- share of the sample period (below 1 Hz, of the internal step of 1 s or less the logged states sit on)
     effects: tuple[Effect, ...] = field(default=())  # concealed physics; () is the baseline
     # catalogue ids of concealed effects (effects.py), parameters drawn from the seed on a
     # stream of their own; a comma-separated string and "none" are accepted

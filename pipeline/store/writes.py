@@ -140,7 +140,7 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
     # This writer holds the lock, so another run still marked running was killed.
     con.execute("update ingestion_runs set status = 'interrupted' where status = 'running' and run_id <> ?", [run_id])
     # the exit status's own rule: a file still quarantined from an earlier run keeps the run partial
-    status = "running" if not final else ("partial" if summary.exit_code != 0 else "ok")
+    status = "running" if not final else {0: "ok", 1: "failed"}.get(summary.exit_code, "partial")
     s = summary
     con.execute(
         """insert or replace into ingestion_runs values (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)""",

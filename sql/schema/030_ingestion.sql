@@ -6,7 +6,7 @@ create table if not exists ingestion_runs (
     run_id              bigint primary key,
     started_at          timestamptz not null,
     finished_at         timestamptz,
-    status              varchar not null,       -- running | ok | partial (exit 3: files or trips quarantined, by this run or by an earlier one and unchanged since) | interrupted
+    status              varchar not null,       -- running | ok | partial (exit 3: files or trips quarantined, by this run or by an earlier one and unchanged since) | failed (exit 1: files in the folder, none readable by the --source) | interrupted
     source              varchar not null,       -- adapter: native, bmw-i3-tum, ...
     root                varchar not null,
     files_seen          integer default 0,

@@ -104,8 +104,10 @@ def test_little_driven_surfaces_are_not_drawn_and_a_fleet_without_surfaces_says_
     con.execute("update trips set " + ", ".join(f"share_{s}_pct = null" for s in ("highway", "city_smooth", "rural_smooth", "rural_coarse", "cobblestone")))
     con.close()
     dist, surf, cond, summary = surface_outputs(db, "", None, None, "surface")
-    assert "logs a road surface" in summary and "match these filters" not in summary
-    assert "logs a road surface" in dist.layout.annotations[0].text
+    assert "logs road_surface" in summary and "match these filters" not in summary
+    assert "logs road_surface" in dist.layout.annotations[0].text
+    dist_condition, *_ = surface_outputs(db, "", None, None, "condition")
+    assert dist_condition.data  # conditions are still logged: their distribution is drawn
 
 
 @pytest.mark.browser
@@ -119,3 +121,20 @@ def test_surface_in_a_real_browser(dash_duo, analysed_db):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "surface.png"))
     assert [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"] == []
+
+
+def test_a_surface_driven_for_a_few_km_is_named_not_drawn():
+    from dashboards.analysis import Effect, SurfaceEffects
+    from dashboards.figures.surface import effects_figure
+
+    surfaces = (
+        Effect("highway", 16.0, 15.0, 17.0, 16.2, 15.4, 17.0, 900.0),
+        Effect("city_smooth", 14.0, 12.5, 15.5, 14.8, 13.0, 16.6, 300.0),
+        Effect("cobblestone", 40.0, 20.0, 60.0, 30.0, 12.0, 48.0, 3.2),  # 3 km: its interval rests on them alone
+    )
+    conditions = (Effect("dry", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1200.0), Effect("wet", 1.0, 0.2, 1.8, 0.8, 0.1, 1.5, 200.0))
+    effects = SurfaceEffects(surfaces, conditions, 120, True, "adjusted", 50.0, 5.0, 10.0, ())
+    fig = effects_figure(effects, "surface")
+    assert set(fig.data[0].x) == {"highway", "city_smooth"}
+    assert "cobblestone (3.2 km)" in fig.layout.title.text
+    assert set(effects_figure(effects, "condition").data[0].x) == {"dry", "wet"}

@@ -316,9 +316,10 @@ def test_a_winter_fleet_reports_the_heater_and_says_cooling_cannot_be_known(conc
     f = case.finding("auxiliary_load")
     p, truth = f["parameters"], case.truth("auxiliary_load")
     warmest = run_query(case.db, "select max(s.ambient_temp_c) from samples s join trips t using (vehicle_id, trip_id) where t.has_battery_data").item()
-    assert warmest < p["cooling_above_c"]
-    assert p["cooling_w_per_k"] is None and p["aux_power_w_at_30c"] is None
-    assert "cooling load cannot be estimated" in f["explanation"]
+    assert warmest < 16.0  # below every cooling onset the term tries
+    assert p["cooling_w_per_k"] is None and p["aux_power_w_at_30c"] is None and p["cooling_above_c"] is None
+    assert "cooling_above_c" not in f["evidence"]["intervals_95pct"]
+    assert "cooling load and its onset cannot be estimated" in f["explanation"]
     assert p["aux_power_w_at_0c"] == pytest.approx(truth["aux_power_w_at_0c"], rel=0.15)
     lo, hi = f["evidence"]["intervals_95pct"]["heating_w_per_k"]
     assert lo <= p["heating_w_per_k"] <= hi
@@ -346,3 +347,45 @@ def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     assert by["rotational_inertia"].parameters["mass_factor"] == pytest.approx(1.06, abs=0.02)
     for name in ("powertrain_loss", "rotational_inertia"):
         assert "signature of a curb mass about 6 % above the vehicle table's" in by[name].explanation, by[name].explanation
+
+
+def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing():
+    """Every parameter of the heating side null (no battery trip cold enough): the explanation is
+    built all the same (it formatted aux_power_w_at_0c with :.0f and raised TypeError on None)."""
+    from pipeline.diagnose.run import (
+        _unidentified_note,
+        _unidentified_parameters,
+        _unidentified_thresholds,
+    )
+    from pipeline.diagnose.terms import TERM_BY_EFFECT
+
+    term = TERM_BY_EFFECT["auxiliary_load"]
+    th = (14.0, 22.0)
+    unknown = _unidentified_parameters(term, th, ["heating_w_per_k"])
+    assert set(unknown) == {"heating_w_per_k", "aux_power_w_at_0c"}
+    assert _unidentified_thresholds(term, unknown) == ["heating_below_c"]
+    p = term.parameters({"heating_w_per_k": 0.0, "cooling_w_per_k": 80.0}, th, {"aux_w": 500.0, "aux_w_by_vehicle": {}})
+    p.update(dict.fromkeys([*unknown, "heating_below_c"]))
+    text = term.explanation(p) + "; " + _unidentified_note(term, th, unknown, np.array([24.5, 31.0]))
+    assert "unknown at 0 degC" in text and "coldest sample with battery data is 24.5 degC" in text
+    # a cooling onset below 20 degC with no cooling data leaves the load at 20 degC unknown too
+    assert "aux_power_w_at_20c" in _unidentified_parameters(term, (12.0, 18.0), ["cooling_w_per_k"])
+
+
+def test_unexplained_alone_leaves_the_diagnosed_model_the_baseline(concealed, monkeypatch):
+    """With `unexplained` the only finding nothing is modelled: trip_predictions' 'diagnosed' rows,
+    the report's before / after and the located residual after must all be the stored baseline's
+    (they were the base re-fit, which only judges candidates)."""
+    import pipeline.diagnose.unexplained as unexplained
+    from pipeline.diagnose.run import diagnose
+
+    case = concealed((), 1)
+    monkeypatch.setattr(unexplained, "find_unexplained", lambda *a, **k: {"correlates_with": {"grade_pct": -0.3}, "gain_pct": 3.0, "null_gain_pct": 0.5, "p_value": 0.001})
+    d = diagnose(case.db)
+    assert [f.effect for f in d.findings] == ["unexplained"]
+    stored = dict(((r[0], r[1]), r[2]) for r in run_query(case.db, "select vehicle_id, trip_id, energy_kwh_predicted from trip_predictions where model = 'baseline'").rows())
+    for r in d.trip_rows:
+        if r["model"] == "diagnosed":
+            assert r["energy_kwh_predicted"] == pytest.approx(stored[(r["vehicle_id"], r["trip_id"])], rel=1e-9)
+    assert d.baseline == d.final == d.findings[0].before == d.findings[0].after == case.diagnosis.baseline
+    np.testing.assert_allclose(d.locations["residual_kwh_after"], d.locations["residual_kwh_before"])

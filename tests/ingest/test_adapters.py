@@ -514,7 +514,13 @@ def test_the_wrong_source_is_named_and_a_folder_nothing_reads_fails(tmp_path):
     bmw_on_peugeot = ingest(str(folder("peugeot-e208-carscanner")), "--source", "bmw-i3-tum")
     assert bmw_on_peugeot.returncode == 1
     assert "error: no trip-log file found" in bmw_on_peugeot.stderr and "pass --source peugeot-e208-carscanner" in bmw_on_peugeot.stderr
+    dbs = sorted(tmp_path.glob("*.duckdb"))
+    from pipeline.store.query import run_query
+
+    assert run_query(dbs[-1], "select status from ingestion_runs").item() == "failed"  # as the exit status says
     empty = tmp_path / "inbox"
     empty.mkdir()
+    (empty / "vehicles.csv").write_text("vehicle_id,curb_mass_kg\nv1,1500\n")  # a vehicle table and
+    (empty / ".DS_Store").write_bytes(b"\0")  # a hidden file are no unread logs
     nothing_yet = ingest(str(empty))
     assert nothing_yet.returncode == 0 and "warning: no trip-log file found" in nothing_yet.stderr  # an empty inbox is no error

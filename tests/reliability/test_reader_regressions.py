@@ -177,13 +177,15 @@ def test_source_files_says_what_is_in_the_folder_however_it_is_named(tmp_path, m
     again = run.ingest(Path("logs"), db, progress=False)  # relative, from elsewhere
     assert (again.files_unchanged, again.files_ingested, again.rows_unchanged) == (2, 0, 0)
     assert q(db, "select count(*) from source_files") == [(2,)]
+    other_reader = run.ingest(src, db, source="bmw-i3-tum", progress=False)  # lists none of these files
+    assert other_reader.files_removed == 0  # unread by this --source is not gone
     broken.unlink()
     gone = run.ingest(src, db, progress=False)
     assert (gone.files_removed, gone.exit_code) == (1, run.EXIT_OK)
     assert "1 file read by an earlier run is no longer in the folder" in run.format_summary(gone, db)
     assert q(db, "select status from source_files where source_file like '%broken.csv'") == [("removed",)]
     assert q(db, "select count(*) from source_files where status = 'quarantined'") == [(0,)]
-    assert q(db, "select status from ingestion_runs order by run_id") == [("partial",), ("partial",), ("ok",)]
+    assert q(db, "select status from ingestion_runs order by run_id") == [("partial",), ("partial",), ("failed",), ("ok",)]
     assert run.ingest(src, db, progress=False).files_removed == 0  # said once
     (src / "good.csv").rename(src / "good_moved.csv")  # back under another name: its trip is unchanged
     moved = run.ingest(src, db, progress=False)
