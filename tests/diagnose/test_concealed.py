@@ -324,6 +324,8 @@ def test_a_winter_fleet_reports_the_heater_and_says_cooling_cannot_be_known(conc
     lo, hi = f["evidence"]["intervals_95pct"]["heating_w_per_k"]
     assert lo <= p["heating_w_per_k"] <= hi
     assert "aux_power_w_at_0c" in f["evidence"]["intervals_95pct"]
+    # bounded estimates, bounded intervals: no negative heater (the term's bounds are 0-500 W/K)
+    assert 0.0 <= lo and hi <= 500.0 and f["evidence"]["intervals_95pct"]["aux_power_w_at_0c"][0] >= 0.0
 
 
 def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
@@ -389,3 +391,24 @@ def test_unexplained_alone_leaves_the_diagnosed_model_the_baseline(concealed, mo
             assert r["energy_kwh_predicted"] == pytest.approx(stored[(r["vehicle_id"], r["trip_id"])], rel=1e-9)
     assert d.baseline == d.final == d.findings[0].before == d.findings[0].after == case.diagnosis.baseline
     np.testing.assert_allclose(d.locations["residual_kwh_after"], d.locations["residual_kwh_before"])
+
+
+def test_report_wording_of_cutoff_trade_off_rolling_per_vehicle_and_unexplained_location():
+    from pipeline.diagnose.run import _remaining_where
+    from pipeline.diagnose.terms import TERM_BY_EFFECT
+
+    cutoff = TERM_BY_EFFECT["regen_low_speed_cutoff"]
+    assert "trade off" in cutoff.explanation({"cutoff_speed_kmh": 20.0, "share_of_regen_lost": 0.41})
+    assert "trade off" not in cutoff.explanation({"cutoff_speed_kmh": 13.0, "share_of_regen_lost": 1.0})
+    rolling = TERM_BY_EFFECT["rolling_temperature"]
+    p = rolling.parameters({"scale": 1.0}, None, {"cr": 0.0095, "cr_by_vehicle": {"CAR1": 0.008, "VAN3": 0.011}})
+    ratio = p["cr_ratio_0c_to_20c"]
+    assert p["cr_at_0c"] == pytest.approx(0.0095 * ratio)
+    assert p["cr_at_0c_by_vehicle"] == pytest.approx({"CAR1": 0.008 * ratio, "VAN3": 0.011 * ratio})
+    loc = pl.DataFrame({
+        "dimension": ["phase", "phase", "speed_band", "speed_band", "surface"],
+        "bin": ["cruising", "braking", "50-80 km/h", "< 12 km/h", "highway"],
+        "share_after_pct": [70.0, 30.0, 55.0, 45.0, 100.0],
+    })
+    where = _remaining_where(loc)
+    assert "phase cruising 70 %" in where and "speed band 50-80 km/h 55 %" in where and "surface" not in where  # one bin says nothing
