@@ -232,7 +232,7 @@ def _unread_files(folder: Path) -> list[Path]:
         return []
     return [
         p for p in folder.rglob("*")
-        if p.is_file() and p.name.lower() not in native.VEHICLE_TABLE_NAMES and not any(part.startswith(".") for part in p.relative_to(folder).parts)
+        if p.is_file() and p.name.lower() not in native.VEHICLE_TABLE_NAMES and not native.is_hidden(p, folder)
     ]
 
 

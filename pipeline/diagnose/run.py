@@ -573,7 +573,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             params_ = term.parameters(names, th, ctx)
             # a column with no fitted data (no battery trip warmer than the cooling onset, say)
             # leaves its coefficient at 0 by default, not by measurement: its parameters are null
-            unsupported = ~(grp.X[rows] != 0).any(axis=0) if rows.size else np.ones(len(term.names), bool)
+            unsupported = _empty_columns(grp.X, rows)
             unknown = _unidentified_parameters(term, th, [n for n, u in zip(term.names, unsupported, strict=True) if u])
             if term.effect == "auxiliary_load":
                 params_ |= _constant_aux(current, [coef_of[id(gg)] for gg in current], aux_col)
@@ -586,8 +586,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             ci = coef_ci.get(id(grp))
             if ci is not None:
                 ci = np.where(unsupported[:, None], c[:, None], ci)  # a null parameter has no interval to give
-                # the estimate is bounded (no negative heater, no share above its cap): so is its interval
-                ci = np.clip(ci, np.array([b[0] for b in term.bounds])[:, None], np.array([b[1] for b in term.bounds])[:, None])
+                ci = _clip_to_bounds(term, ci)
             if ci is not None and np.isfinite(ci).all():
                 spans = _parameter_spans(term, ci, th, ctx, params_)
                 # A threshold is itself uncertain (its profile interval): the coefficients'
@@ -602,7 +601,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                     if alt is None:
                         continue
                     c_alt, ci_alt = alt
-                    ci_alt = np.clip(ci_alt, np.array([b[0] for b in term.bounds])[:, None], np.array([b[1] for b in term.bounds])[:, None])
+                    ci_alt = _clip_to_bounds(term, ci_alt)
                     p_alt = term.parameters(dict(zip(term.names, c_alt.tolist(), strict=True)), th_alt, ctx)
                     for name_p, (lo_v, hi_v) in _parameter_spans(term, ci_alt, th_alt, ctx, p_alt).items():
                         if name_p in spans and name_p not in unknown:
@@ -691,7 +690,6 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # predictions: out of fold for battery trips, final coefficients for trips without battery data
     X_all = np.hstack([gg.X for gg in current]) if current else np.zeros((nb, 0))
     corr_all_no_trip = X_all @ coef_pred if current else np.zeros(nb)  # per-trip unknowns at their vehicle's (or the fleet's) mean
-    oof = sc_folds.pred
     e_oof = np.bincount(btrip, weights=np.where(np.isfinite(oof), oof, 0.0) * blocks.dur, minlength=n_trips) / 3.6e6
     e_full = np.bincount(btrip, weights=corr_all_no_trip * dur_all, minlength=n_trips) / 3.6e6
     e_base_fit = np.bincount(trip_s, weights=np.nan_to_num(base) * dt_fit, minlength=n_trips) / 3.6e6
@@ -834,6 +832,16 @@ def _parameter_spans(term, ci: np.ndarray, th, ctx: dict, params_: dict) -> dict
     return out
 
 
+def _empty_columns(X: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Per column of ``X``: no fitted row (``rows``) has data in it, so its coefficient is 0 by default."""
+    return ~(X[rows] != 0).any(axis=0) if rows.size else np.ones(X.shape[1], bool)
+
+
+def _clip_to_bounds(term, ci: np.ndarray) -> np.ndarray:
+    """A coefficient interval (k x 2) inside the term's bounds: the estimate is bounded (no negative heater), so is its interval."""
+    return np.clip(ci, np.array([b[0] for b in term.bounds])[:, None], np.array([b[1] for b in term.bounds])[:, None])
+
+
 REPORTED_AS = {"share_lost": "share_of_regen_lost"}
 """Coefficient names as the report's parameters call them (for messages that name a coefficient)."""
 
@@ -887,7 +895,7 @@ def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_grou
         return None
     offsets = sel.column_offsets(groups)
     c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
-    empty = ~(groups[i].X[rows] != 0).any(axis=0)
+    empty = _empty_columns(groups[i].X, rows)
     if unsupported is not None and (empty & ~unsupported).any():
         return None
     s_ = np.where(empty, 0.0, s_)  # a column with no data: its parameters are null

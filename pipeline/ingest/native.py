@@ -89,14 +89,12 @@ def discover(directory: Path) -> list[Path]:
     directory = Path(directory)
     if directory.is_file():
         return [directory] if is_log_file(directory) else []
-    files = [
-        p
-        for p in directory.rglob("*")
-        if p.is_file()
-        and is_log_file(p)
-        and not any(part.startswith(".") for part in p.relative_to(directory).parts)
-    ]
-    return sorted(files)
+    return sorted(p for p in directory.rglob("*") if p.is_file() and is_log_file(p) and not is_hidden(p, directory))
+
+
+def is_hidden(path: Path, root: Path) -> bool:
+    """``path`` is, or lies in, a hidden file or folder (``.name``) below ``root``."""
+    return any(part.startswith(".") for part in path.relative_to(root).parts)
 
 
 def _gunzip_salvage(path: Path, notes: list | None = None) -> bytes:

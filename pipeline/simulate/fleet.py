@@ -237,10 +237,9 @@ def _logged_steps(truth: dict, logged: dict, time_s: np.ndarray, k: int) -> tupl
     idx = np.arange(0, time_s.size, k)
     if idx[-1] != time_s.size - 1:  # the key-off state closes the log, as it closes the trip
         idx = np.append(idx, time_s.size - 1)
-    end = time_s.size
     energy = {
-        "true_energy_j": float(np.trapezoid(truth["true_battery_power_w"][:end], time_s[:end])),
-        "true_wheel_energy_j": float(np.trapezoid(truth["true_wheel_power_w"][:end], time_s[:end])),
+        "true_energy_j": float(np.trapezoid(truth["true_battery_power_w"], time_s)),
+        "true_wheel_energy_j": float(np.trapezoid(truth["true_wheel_power_w"], time_s)),
     }
     if k == 1:
         return {**truth, **energy}, logged, time_s

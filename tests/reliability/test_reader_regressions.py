@@ -142,15 +142,20 @@ def test_a_parquet_file_that_makes_polars_panic_is_quarantined(tmp_path):
     assert q(db, "select rule from quarantine where source_file like '%broken.parquet'") == [("file_unreadable",)]
 
 
-def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
-    """A scheduler watching the exit status must not see a broken file vanish after the first run:
-    unchanged (or only touched) it keeps every later run partial until it is fixed or removed."""
+def _good_and_broken(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """(folder with a good log and a garbage one, the garbage file, database path)."""
     src = tmp_path / "logs"
     src.mkdir()
     (src / "good.csv").write_bytes(GOOD_CSV)
     broken = src / "broken.csv"
     broken.write_bytes(b"\x00\xff garbage,no,header\n1,2\n")
-    db = tmp_path / "fleet.duckdb"
+    return src, broken, tmp_path / "fleet.duckdb"
+
+
+def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
+    """A scheduler watching the exit status must not see a broken file vanish after the first run:
+    unchanged (or only touched) it keeps every later run partial until it is fixed or removed."""
+    src, broken, db = _good_and_broken(tmp_path)
     first = run.ingest(src, db, progress=False)
     assert first.files_quarantined == 1 and first.exit_code == run.EXIT_PARTIAL
     again = run.ingest(src, db, progress=False)
@@ -166,12 +171,7 @@ def test_a_file_left_broken_keeps_later_runs_partial(tmp_path):
 def test_source_files_says_what_is_in_the_folder_however_it_is_named(tmp_path, monkeypatch):
     """A deleted broken file is marked removed (not listed as quarantined for ever); the same folder
     named relatively from another working directory is the same files, not new ones."""
-    src = tmp_path / "logs"
-    src.mkdir()
-    (src / "good.csv").write_bytes(GOOD_CSV)
-    broken = src / "broken.csv"
-    broken.write_bytes(b"\x00\xff garbage,no,header\n1,2\n")
-    db = tmp_path / "fleet.duckdb"
+    src, broken, db = _good_and_broken(tmp_path)
     assert run.ingest(src, db, progress=False).exit_code == run.EXIT_PARTIAL
     monkeypatch.chdir(tmp_path)
     again = run.ingest(Path("logs"), db, progress=False)  # relative, from elsewhere
