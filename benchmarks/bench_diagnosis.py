@@ -33,9 +33,10 @@ EFFECTS = (
 SCALAR_KEYS = {
     "regen_low_speed_cutoff": "cutoff_speed_kmh", "regen_soc_limit": "soc_threshold_pct", "regen_power_limit": "max_regen_power_kw",
     "auxiliary_load": "aux_power_w_at_0c", "rotational_inertia": "mass_factor", "rolling_temperature": "cr_at_0c",
-    "air_density": "rho_kg_m3_at_0c",
+    "air_density": "rho_kg_m3_at_0c", "rolling_speed": "speed_coefficient_per_kmh", "powertrain_loss": "speed_w_per_mps",
 }
-TRUTH_KEYS = {"air_density": "air_density_kg_m3_at_0c_500m"}  # the key states rho at 500 m, the fleets' altitude
+# the key's names where they differ; it states rho at 500 m, the fleets' altitude
+TRUTH_KEYS = {"air_density": "air_density_kg_m3_at_0c_500m", "powertrain_loss": "speed_loss_w_per_mps"}
 
 
 def true_energy_no_battery(sim, db) -> pl.DataFrame:

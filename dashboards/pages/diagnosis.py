@@ -164,7 +164,7 @@ def status_block(run: dict, n_findings: int):
         # say that nothing beat its null when something did
         near = "No finding is established" in (run.get("summary_md") or "")
         text = (
-            " Some effects improved the held-out fit by more than their nulls did, but not consistently enough across trips to be accepted; the summary below lists the closest candidates, with what they would be."
+            " Some effects improved the held-out fit by more than their nulls did, but none passed every acceptance rule; the summary below lists the closest candidates, why each was not accepted, and what they would be."
             if near
             else " No catalogue effect improved the fit on held-out trips by more than its scrambled null did; the evidence is below."
         )

@@ -65,8 +65,8 @@ def markdown_summary(d) -> str:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
     elif not d.findings:
         lines.append(
-            "**No finding is established**: some effects improve the held-out fit by more than their nulls do, but not consistently enough "
-            "across trips to be accepted; more trips would decide. Closest candidates:"
+            "**No finding is established**: some effects improve the held-out fit by more than their nulls do, but none passes every "
+            "acceptance rule (consistent across trips, and at marginal evidence no worse trip energies); more trips may decide. Closest candidates, with the reason each was not accepted:"
         )
     def near_miss_lines():
         return [

@@ -50,6 +50,14 @@ PERMUTATIONS = 49  # fresh nulls a few-trip candidate must all beat
 # beat every null by a fraction of a percent (seen: a 90 kW regen cap taking 0.3 % of an
 # inertia residual), a concentrated real effect explains far more (SOC limit on 3 trips: 7 %)
 FEW_TRIPS_MIN_GAIN_PCT = 1.0
+# Below this p a finding stands on its power-fit evidence alone; at or above it (0.001 <= p <
+# MAX_P, or a few-trip term passed by permutation) it must also not make the held-out trip
+# energies worse. On an outside simulator's null fleets a 24-25 km/h "cutoff" losing 20 % of
+# the recovery (p 0.007) and a rolling_surface (p 0.008) each beat their nulls by 0.2 % and
+# raised the trip-energy MAPE (1.4 -> 2.1 %); the real findings there whose trip energies
+# got worse (a 2 Hz cutoff, an inertia factor of 1.087: the baseline's own bias showing) had
+# p 2e-6 and 1e-6.
+ENERGY_CHECK_P = 1e-3
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
@@ -191,6 +199,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         surface=samples["road_surface"].fill_null("").to_numpy().astype(str), condition=samples["road_condition"].fill_null("").to_numpy().astype(str),
         mass_kg=pv["mass_kg"], cr=pv["rolling_coefficient"], cda_m2=pv["drag_area_m2"], eta_drive=pv["drivetrain_efficiency"], eta_regen=pv["regen_efficiency"],
         wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"),
+        aux_from_table=np.isin(veh, params.filter((pl.col("parameter") == "auxiliary_power_w") & (pl.col("source") == "vehicle_table"))["vehicle_id"].to_numpy()),
     )
     ctx = _context(vp, st)
     p_meas = num("battery_power_w")
@@ -414,6 +423,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     accepted: list[tuple] = []  # (term, threshold, group, gain, null gain, p, alternatives, before, after)
     remaining = list(TERMS)
     results, eligible, n_active_trips = [], [], {}
+    energy_rejected: dict[str, tuple] = {}  # effect -> (result, MAPE before, after): see ENERGY_CHECK_P
     def judged_against(term):
         """The held-out scheme a candidate is judged on, and the current model's score on it."""
         scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
@@ -474,6 +484,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # (matrix, seed 2).
         p_best = min(r[6] for r in eligible)
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
+        # Marginal evidence must not cost trip energy (see ENERGY_CHECK_P).
+        for r in list(eligible):
+            if r[6] < ENERGY_CHECK_P:
+                break
+            m_before, m_after = metrics(judged_against(r[0])[1].pred), metrics(r[3].pred)
+            if m_after["trip_energy_mape_pct"] <= m_before["trip_energy_mape_pct"]:
+                break
+            log.info("%-24s p %.1e only, and held-out trip MAPE %.2f -> %.2f %%: not accepted", r[0].effect, r[6], m_before["trip_energy_mape_pct"], m_after["trip_energy_mape_pct"])
+            eligible.remove(r)
+            energy_rejected[r[0].effect] = (r, m_before["trip_energy_mape_pct"], m_after["trip_energy_mape_pct"])
+        if not eligible:
+            break
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
         current = [*current, grp]
@@ -483,7 +505,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         remaining = [t for t in remaining if t.effect != term.effect]
 
     # backward pass: drop a term the others made redundant
-    changed = True
+    changed, dropped_any = True, False
+    dropped: list[dict] = []  # for the report's "not accepted": taken by the forward search, then dropped
     while changed and len(accepted) > 1:
         changed = False
         scheme = _scheme(current)  # both sides judged alike, or a per-trip term would look useless
@@ -493,10 +516,39 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             sc = sel.score(without, blocks, scheme, n_trips)
             if sel.gain_pct(sc, full) < sel.MIN_MARGIN_PCT:
                 log.info("backward pass: %s made redundant", item[0].effect)
+                dropped.append(_dropped_entry(item, sel.gain_pct(sc, full), None, None, "made redundant by the findings accepted after it"))
                 accepted.pop(i)
                 current = without
-                changed = True
+                changed = dropped_any = True
                 break
+        if changed:
+            continue
+        # Each term must still pass the forward rule as if it had been added last: a flexible term
+        # taken first on the strength of its p over trips, then mostly replaced by the effect it
+        # stood in for, keeps a sliver of SSE above the margin but no longer beats its own null
+        # (0.5 Hz rolling_speed fleet: powertrain_loss 16.4 % first, 0.1 % beside rolling_speed).
+        # Few-trip terms passed by permutation are exempt: their p cannot reach MAX_P.
+        weakest = None
+        for i, item in enumerate(accepted):
+            term, th = item[0], item[1]
+            if n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS:
+                continue
+            without = [gg for gg in current if gg is not item[2]]
+            sc = sel.score(without, blocks, scheme, n_trips)
+            gain = sel.gain_pct(sc, full)
+            null = sel.gain_pct(sc, sel.score([*without, null_group(term, th)], blocks, scheme, n_trips))
+            act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
+            active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
+            pval = sel.p_value(sc, full, active_trips)
+            log.info("backward pass: %-24s as if last: gain %.2f %%  null %.2f %%  p %.1e", term.effect, gain, null, pval)
+            if not sel.accepted(gain, null, pval, per_trip=term.per_trip) and (weakest is None or gain - max(null, 0.0) < weakest[1]):
+                weakest = (i, gain - max(null, 0.0), gain, null, pval)
+        if weakest is not None:
+            item = accepted.pop(weakest[0])
+            dropped.append(_dropped_entry(item, *weakest[2:], "accepted at first, then no longer beat its null beside the later findings"))
+            log.info("backward pass: %s no longer beats its null beside the others", item[0].effect)
+            current = [gg for gg in current if gg is not item[2]]
+            changed = dropped_any = True
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
     # Rank = explains most: by what the final model loses on held-out trips without the term,
     # not by the order the greedy search took them in (a rolling-surface term accepted before
@@ -516,9 +568,20 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # Before and after of each surviving finding, in rank order, once the backward pass has
     # settled the set: a term it dropped must not stay in the numbers of those ranked after it
     # (a finding's after is the fit with it and every finding above it; the last one's is the final).
+    # When the backward pass dropped a term, the evidence of those accepted after it was measured
+    # beside it: it is measured again in rank order, each finding against the ones above it (a
+    # few-trip term keeps its permutation p, which a signed-rank test cannot reach).
     prefix = [gg for gg in current if gg.name.startswith("base:")]
     for i, item in enumerate(accepted):
         before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
+        if dropped_any:
+            term, th = item[0], item[1]
+            scheme = "halves" if (term.per_trip or _scheme(prefix) == "halves") else "folds"
+            sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
+            null = sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
+            act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
+            pval = item[5] if n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS else sel.p_value(sc_b, sc_a, np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0)
+            item = (term, th, item[2], sel.gain_pct(sc_b, sc_a), null, pval, *item[6:])
         prefix = [*prefix, item[2]]
         accepted[i] = (*item[:7], before_i, metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred))
 
@@ -559,7 +622,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             for i, gg in enumerate(current):
                 coef_ci[id(gg)] = ci[offsets[i] : offsets[i + 1]]
 
-    near_misses = _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col)
+    found = {item[0].effect for item in accepted}
+    energy_misses = [
+        {"effect": eff, "improvement_pct": round(r[4], 2), "null_improvement_pct": round(r[5], 2), "p_value": float(f"{r[6]:.3g}"),
+         "why_not": f"beats its null at p = {r[6]:.2g} only, and would make the held-out trip energies worse (MAPE {mb:.2f} -> {ma:.2f} %)",
+         "parameters_if_accepted": {r[0].threshold_name: r[1]} if r[0].threshold_name and isinstance(r[1], float) else {}}
+        for eff, (r, mb, ma) in energy_rejected.items() if eff not in found
+    ]
+    listed = {m["effect"] for m in dropped + energy_misses}
+    near_misses = dropped + energy_misses + [m for m in _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col) if m["effect"] not in listed]
 
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
@@ -749,7 +820,7 @@ def _roll_within_trips(x: np.ndarray, trip: np.ndarray, rng) -> np.ndarray:
 def _shifted_columns_group(term, st: State, th, rng, block_cols):
     """Null of a term whose columns mix several covariates: the columns themselves,
     circularly shifted in time within each trip (same values, same sign, no alignment)."""
-    Xs = _roll_within_trips(term.columns(st, th), st.trip, rng)
+    Xs = _roll_within_trips((term.null_columns or term.columns)(st, th), st.trip, rng)
     lo = np.array([bb[0] for bb in term.bounds])
     hi = np.array([bb[1] for bb in term.bounds])
     return sel.Group(term.effect, block_cols(Xs), lo, hi)
@@ -774,6 +845,15 @@ def _scheme(groups) -> str:
     return "halves" if any(g.per_trip for g in groups) else "folds"
 
 
+
+
+def _dropped_entry(item, gain: float, null: float | None, pval: float | None, why: str) -> dict:
+    """A near-miss entry for a term the backward pass dropped: its figures beside the others."""
+    return {
+        "effect": item[0].effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(null if null is not None else 0.0, 2),
+        "p_value": float(f"{pval:.3g}") if pval is not None else None,
+        "why_not": why + (f" (p = {pval:.2g} over trips)" if pval is not None else ""), "parameters_if_accepted": {},
+    }
 
 
 def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_col: dict, top: int = 3) -> list[dict]:

@@ -72,6 +72,7 @@ class State:
     wheel_w: np.ndarray  # baseline wheel power
     trip: np.ndarray  # trip code per sample, samples in trip order
     altitude_m: np.ndarray | None = None  # smoothed altitude above sea level, NaN where unknown
+    aux_from_table: np.ndarray | None = None  # per sample: the vehicle's constant aux power is the table's, not identified
 
     @property
     def traction(self) -> np.ndarray:
@@ -127,6 +128,9 @@ class Term:
     assumed_rel_95: dict[str, float] = field(default_factory=dict)
     # A per-trip unknown on a trip never fitted: the mean of the "vehicle"'s fitted trips or of the "fleet"'s.
     unseen_trip_mean: str = "vehicle"
+    # The columns the "shift" null scrambles, where they must differ from the term's own: a
+    # constant column is the same however it is shifted, so its null would take its gain too.
+    null_columns: Callable[[State, float | None], np.ndarray] | None = None
 
 
 def _col(x):
@@ -207,6 +211,23 @@ def _wind(st: State, _):
 
 
 def _powertrain_loss(st: State, _):
+    """Idle, copper and speed losses (seed 001 eqs. (14)-(16)): k0 + k2 F^2 + k1 v, F = P_wheel / v.
+
+    The idle loss k0 is drawn moving or standing. Where the vehicle's constant aux power was
+    identified by `fit` it already holds k0 (a constant is a constant), so there the idle
+    column is standstill only, the one part of it the identified constant does not take
+    for certain. (Standstill-only everywhere put k0 of the moving samples into the speed
+    term: k1 came out 1.2-1.9x the truth on the matrix's powertrain fleets.)
+    """
+    standing = st.v < STANDING_MPS
+    force = np.where(st.v > STANDING_MPS, st.wheel_w / np.maximum(st.v, STANDING_MPS), 0.0)
+    idle = standing | (st.aux_from_table if st.aux_from_table is not None else False)
+    return np.column_stack([idle.astype(float), (force / 1000.0) ** 2 * ~standing, st.v * ~standing])
+
+
+def _powertrain_null_columns(st: State, _):
+    """The powertrain columns with the idle loss at standstill only: shifted in time, a constant
+    would stay where it was, and the null would explain the idle loss as well as the term."""
     standing = st.v < STANDING_MPS
     force = np.where(st.v > STANDING_MPS, st.wheel_w / np.maximum(st.v, STANDING_MPS), 0.0)
     return np.column_stack([standing.astype(float), (force / 1000.0) ** 2 * ~standing, st.v * ~standing])
@@ -315,7 +336,10 @@ TERMS: tuple[Term, ...] = (
     ),
     Term(
         "rolling_temperature", _rolling_temperature, ("scale",), ((0.0, 4.0),), "trip", "temp_c",
-        active=lambda st, _: (st.v > 0.5) & (np.nan_to_num(st.temp_c, nan=20.0) < 15.0),
+        # where Cr is off its 20 degC value by more than 5 %: below 15 degC and above 25 degC (the
+        # warm side too: an outside fleet's 27-30 degC trips, 1.4-2.1 % better with the term, were
+        # left out of its significance test, which then missed a cold Cr ratio of 1.32 at p 0.077)
+        active=lambda st, _: (st.v > 0.5) & (np.abs(rolling_temperature_shape(np.nan_to_num(st.temp_c, nan=20.0)) - 1.0) > 0.05),
         # one shape for the fleet on each vehicle's own Cr (cr_at_0c / _20c: at the fleet's mean Cr)
         parameters=lambda c, th, ctx: {
             "cr_at_0c": ctx["cr"] * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)), "cr_at_20c": ctx["cr"], "shape_scale": c["scale"],
@@ -348,6 +372,7 @@ TERMS: tuple[Term, ...] = (
         # outside fleet's 126-194 W/kN^2 car, van and SUV ran into it)
         "powertrain_loss", _powertrain_loss, ("idle_w", "copper_w_per_kn2", "speed_w_per_mps"), ((0.0, 3000.0), (0.0, 1000.0), (0.0, 200.0)), "shift", "columns",
         active=lambda st, _: np.ones(st.v.size, bool),
+        null_columns=_powertrain_null_columns,
         parameters=lambda c, th, ctx: dict(c),
         explanation=lambda p: f"powertrain losses depend on torque and speed, with {max(p['idle_w'], 0.0):.0f} W at standstill (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
     ),

@@ -328,6 +328,23 @@ def test_a_winter_fleet_reports_the_heater_and_says_cooling_cannot_be_known(conc
     assert 0.0 <= lo and hi <= 500.0 and f["evidence"]["intervals_95pct"]["aux_power_w_at_0c"][0] >= 0.0
 
 
+def test_powertrain_loss_alone_with_its_idle_speed_and_copper_terms(concealed):
+    """Seed 2 of the matrix: the idle loss is drawn moving as well as standing. With an idle
+    column at standstill only, the moving part went into the speed term (28.4 against 14.9 W per
+    m/s) and a spurious rolling_surface came second; now the loss is found alone, each of its
+    three terms near the truth (the copper term is per kN^2 of wheel force: k2 r^2 1e6)."""
+    case = concealed(("powertrain_loss",), 2)
+    assert case.names == ["powertrain_loss"], case.names
+    got, truth = case.finding("powertrain_loss")["parameters"], case.truth("powertrain_loss")
+    assert got["idle_w"] == pytest.approx(truth["idle_loss_w"], rel=0.2), (got, truth)
+    assert got["speed_w_per_mps"] == pytest.approx(truth["speed_loss_w_per_mps"], rel=0.3), (got, truth)
+    radii = pl.read_csv(case.sim.out_dir / "vehicles.csv")["wheel_radius_m"].drop_nulls().to_numpy()
+    copper_truth = truth["torque_loss_w_per_nm2"] * float(np.mean(radii**2)) * 1e6
+    assert got["copper_w_per_kn2"] == pytest.approx(copper_truth, rel=0.4), (got, copper_truth)
+    f = case.finding("powertrain_loss")
+    assert f["heldout_after"]["trip_energy_mape_pct"] < 0.2 * f["heldout_before"]["trip_energy_mape_pct"]
+
+
 def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     """No concealed effect, but the vehicle table's curb masses 6 % low (a driver or a fixed load
     left out): the extra mass raises rolling and acceleration power alike. The terms that come
@@ -412,3 +429,54 @@ def test_report_wording_of_cutoff_trade_off_rolling_per_vehicle_and_unexplained_
     })
     where = _remaining_where(loc)
     assert "phase cruising 70 %" in where and "speed band 50-80 km/h 55 %" in where and "surface" not in where  # one bin says nothing
+
+
+def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
+    """Logged at 0.5 Hz, a concealed rolling_speed: the forward search took powertrain_loss first
+    (gain 16.4 % against 6.0 % for its null, the smaller p over trips), then rolling_speed. Beside
+    rolling_speed the powertrain loss keeps 0.14 % of the squared error (above the 0.1 % margin,
+    so the old backward pass kept it) but no longer beats its null (p 0.23): every finding must
+    still pass the forward rule as if added last. The dropped term is listed as not accepted, and
+    rolling_speed's evidence is the one measured without it."""
+    from pipeline import run
+    from pipeline.diagnose.report import markdown_summary
+    from pipeline.diagnose.run import diagnose
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=3, sample_rate_hz=0.5, conceal=("rolling_speed",)))
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    assert [f.effect for f in d.findings] == ["rolling_speed"]
+    truth = json.loads((sim.truth_dir / "concealed.json").read_text())["effects"][0]["parameters"]["speed_coefficient_per_kmh"]
+    lo, hi = d.findings[0].intervals["speed_coefficient_per_kmh"]
+    assert lo <= truth <= hi, (lo, truth, hi)
+    assert d.findings[0].gain_pct > 10.0  # measured against the base model, not beside the dropped term
+    dropped = [m for m in d.near_misses if m["effect"] == "powertrain_loss"]
+    assert dropped and "no longer beat its null" in dropped[0]["why_not"]
+    assert "`powertrain_loss` (not accepted)" in markdown_summary(d)
+
+
+@pytest.mark.parametrize("energy_check_p, kept", [(2.0, True), (1e-3, False)])
+def test_marginal_evidence_must_not_cost_trip_energy(concealed, monkeypatch, energy_check_p, kept):
+    """With acceptance relaxed (p < 0.5, no margin, no null factor), the null fleet of seed 1
+    takes a regen power cap at p 0.27 that makes the held-out trip energies worse (0.72 ->
+    0.80 %). With the energy check off (ENERGY_CHECK_P above every p) it is kept; with the check,
+    a finding at p >= 0.001 must not raise the MAPE, so it is listed as not accepted instead, with
+    the reason (an outside simulator's null fleets got such a cutoff and rolling_surface at p 0.007)."""
+    from pipeline.diagnose import run as diagnose_run
+    from pipeline.diagnose import select as sel
+
+    case = concealed((), 1)
+    monkeypatch.setattr(sel, "MAX_P", 0.5)
+    monkeypatch.setattr(sel, "MIN_MARGIN_PCT", 0.0)
+    monkeypatch.setattr(sel, "NULL_FACTOR", 1.0)
+    monkeypatch.setattr(diagnose_run, "ENERGY_CHECK_P", energy_check_p)
+    d = diagnose_run.diagnose(case.db)
+    worse = [f for f in d.findings if f.after["trip_energy_mape_pct"] > f.before["trip_energy_mape_pct"]]
+    if kept:
+        assert worse and worse[0].effect == "regen_power_limit", [(f.effect, f.before, f.after) for f in d.findings]
+    else:
+        assert not [f for f in worse if f.p_value >= 1e-3], [(f.effect, f.p_value, f.before, f.after) for f in worse]
+        missed = {m["effect"]: m for m in d.near_misses}
+        assert "regen_power_limit" in missed and "would make the held-out trip energies worse" in missed["regen_power_limit"]["why_not"], d.near_misses
