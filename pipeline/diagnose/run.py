@@ -702,6 +702,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
+            if edge := _grid_edge_note(term, th):
+                explanation += f"; {edge}"
+            if wide := _wide_threshold_note(term, profiles.get(term.effect)):
+                explanation += f"; {wide}"
         else:
             # the same for a per-trip unknown, counted over the trips it was fitted on
             k = len(term.names)
@@ -874,6 +878,8 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         reasons = []
         if pval >= sel.MAX_P:
             reasons.append(f"p = {pval:.2g} over the {n_trips_acting} battery trips where it acts (needs < {sel.MAX_P:g})")
+        if edge := _grid_edge_note(term, th):
+            reasons.append(edge)
         params_ = {}
         if not term.per_trip and rows.size:
             coef_all = sel.fit_groups([*current, grp], rows, blocks)
@@ -887,6 +893,27 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         if len(out) >= top:
             break
     return out
+
+
+def _grid_edge_note(term, th) -> str:
+    """A note when a profiled threshold is the first or last of its grid: a bound, not an estimate
+    (a near miss's 5 kW regen cap on an outside fleet, at the foot of its 5-100 kW grid, read as a value)."""
+    if not term.grid or th is None:
+        return ""
+    notes = []
+    for name, grid, value in ((term.threshold_name, term.grid, th[0] if isinstance(th, tuple) else th), (term.threshold2_name, term.grid2, th[1] if isinstance(th, tuple) else None)):
+        if grid and value is not None and value in (grid[0], grid[-1]):
+            end = "lowest" if value == grid[0] else "highest"
+            notes.append(f"{name} = {value:g} is the {end} value searched ({grid[0]:g} to {grid[-1]:g}): a bound of the search, not an estimate")
+    return "; ".join(notes)
+
+
+def _wide_threshold_note(term, span: tuple[float, float] | None) -> str:
+    """A note when a threshold's profile interval covers more than half its grid (an outside
+    0.5 Hz fleet's cutoff: 9.0 km/h, interval 3.5 to 25.5 of the 4-25 km/h searched)."""
+    if not span or not term.grid or span[1] - span[0] <= 0.5 * (term.grid[-1] - term.grid[0]):
+        return ""
+    return f"the data hardly place `{term.threshold_name}`: its interval {span[0]:g} to {span[1]:g} spans most of the range searched"
 
 
 def _ends_and_middle(values: list) -> list:

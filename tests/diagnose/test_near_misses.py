@@ -36,3 +36,30 @@ def test_heater_on_four_trips_is_a_near_miss_not_a_finding(four_trip_heater_flee
     assert got == pytest.approx(truth["aux_power_w_at_0c"], rel=0.35)
     summary = markdown_summary(d)
     assert "No finding is established" in summary and "`auxiliary_load` (not accepted)" in summary
+
+
+def test_a_threshold_at_the_end_of_its_grid_is_called_a_bound():
+    """An outside fleet's near miss read "max_regen_power_kw = 5": the foot of the 5-100 kW grid,
+    where the profile stopped, not a cap anyone measured. The report says so; inside the grid it
+    says nothing, and for the heater it names whichever of its two thresholds sits at an end."""
+    from pipeline.diagnose.run import _grid_edge_note
+    from pipeline.diagnose.terms import TERMS
+
+    term = {t.effect: t for t in TERMS}
+    cap = _grid_edge_note(term["regen_power_limit"], 5.0)
+    assert "max_regen_power_kw = 5 is the lowest value searched (5 to 100)" in cap and "not an estimate" in cap
+    assert "highest value searched" in _grid_edge_note(term["regen_low_speed_cutoff"], 25.0)
+    assert _grid_edge_note(term["regen_power_limit"], 41.0) == ""
+    assert _grid_edge_note(term["rotational_inertia"], None) == ""
+    heater = _grid_edge_note(term["auxiliary_load"], (24.0, 30.0))
+    assert heater.startswith("heating_below_c = 24 is the highest") and "cooling_above_c" not in heater
+
+
+def test_a_threshold_the_data_hardly_place_is_said_to_be_so():
+    from pipeline.diagnose.run import _wide_threshold_note
+    from pipeline.diagnose.terms import TERMS
+
+    cutoff = next(t for t in TERMS if t.effect == "regen_low_speed_cutoff")
+    assert "hardly place `cutoff_speed_kmh`: its interval 3.5 to 25.5" in _wide_threshold_note(cutoff, (3.5, 25.5))
+    assert _wide_threshold_note(cutoff, (8.0, 17.5)) == ""  # the matrix's seed 1: 9.5 of the 21 km/h searched
+    assert _wide_threshold_note(cutoff, None) == ""
