@@ -755,7 +755,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         findings.append(
             Finding(
                 effect="unexplained", rank=len(findings) + 1,
-                explanation=f"residual structure that no catalogue effect explains remains; it correlates with {corr or 'none of the logged conditions'}",
+                explanation=f"residual structure that no catalogue effect explains remains; it correlates with {corr or 'none of the logged conditions'}" + _unexplained_hint(un["correlates_with"]),
                 parameters={"correlates_with": un["correlates_with"]}, intervals={}, share_pct=round(un["gain_pct"], 1),
                 where=_remaining_where(locations), trips=top,
                 before=final_metrics if found else baseline_metrics, after=final_metrics if found else baseline_metrics,
@@ -893,6 +893,25 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         if len(out) >= top:
             break
     return out
+
+
+def _unexplained_hint(correlates: dict[str, float]) -> str:
+    """What the strongest correlate of what is left points at, where the catalogue says.
+
+    Grade first: the residual following the road grade is the signature of GPS altitude
+    errors (catalogue `grade_bias`, which has no term of its own here). An outside fleet with
+    2.5 m of altitude noise left r = -0.3 with grade after its heater, and without the hint the
+    reader was pointed at nothing.
+    """
+    if not correlates:
+        return ""
+    top, r = max(correlates.items(), key=lambda kv: abs(kv[1]))
+    if top == "grade_pct" and abs(r) >= 0.1:
+        return (
+            "; a residual that follows the road grade is the signature of GPS altitude errors (`grade_bias`: grade from noisy or"
+            " drifting altitude, most in hills and where fixes were lost), which no term here models"
+        )
+    return ""
 
 
 def _grid_edge_note(term, th) -> str:

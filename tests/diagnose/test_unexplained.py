@@ -29,3 +29,11 @@ def test_structure_no_catalogue_term_has_is_reported_with_its_covariate():
 def test_noise_is_not_reported():
     X, b, rng = _blocks(seed=1)
     assert find_unexplained(X, FEATURES, rng.normal(0, 800, X.shape[0]), b, 30) is None
+
+
+def test_unexplained_following_the_grade_points_at_gps_altitude():
+    from pipeline.diagnose.run import _unexplained_hint
+
+    assert "`grade_bias`" in _unexplained_hint({"grade_pct": -0.3, "ambient_temp_c": -0.11})
+    assert _unexplained_hint({"speed_mps": 0.4, "grade_pct": -0.2}) == ""  # grade is not what it follows most
+    assert _unexplained_hint({"grade_pct": 0.05}) == "" and _unexplained_hint({}) == ""
