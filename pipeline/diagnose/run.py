@@ -731,7 +731,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         )
 
     final_metrics = metrics(sc_folds.pred)
-    _note_mass_signature(findings)
+    moving_dt = dt_s[np.isfinite(dt_s) & (dt_s > 0) & (v > 0.5)]
+    _note_mass_signature(findings, float(np.median(moving_dt)) if moving_dt.size else 1.0)
 
     # unexplained: structure left that no catalogue term accounts for
     from pipeline.diagnose.unexplained import FEATURES as UFEATURES
@@ -1044,7 +1045,7 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
-def _note_mass_signature(findings: list) -> None:
+def _note_mass_signature(findings: list, period_s: float = 1.0) -> None:
     """Say so where the accepted terms together look like a curb mass the vehicle table has too low.
 
     A mass above the table's raises rolling power (in proportion to v) and acceleration power
@@ -1070,6 +1071,13 @@ def _note_mass_signature(findings: list) -> None:
             "; only its speed term is non-zero, a loss in proportion to v, which is also what a rolling resistance or a curb mass above the "
             "vehicle table's would give: check the table's rolling_resistance_coefficient and curb_mass_kg before reading it as drivetrain physics"
         )
+        if period_s > 1.5:
+            # 0.5 Hz fleets with a concealed rolling_speed, seeds 1 and 5 of five: rolling_speed first,
+            # then a speed-only powertrain loss (p 2e-4) that the same fleets at 1 Hz do not give
+            pt.explanation += (
+                f"; logged every {period_s:.1f} s, it is also what the speed changes between samples leave unseen (their losses through "
+                "the drivetrain grow with speed), so on logs this slow read it with care"
+            )
 
 
 def _remaining_where(locations: pl.DataFrame) -> str:

@@ -1,0 +1,32 @@
+"""Notes a finding carries about what else its signature could be."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from pipeline.diagnose.run import _note_mass_signature
+
+
+def _speed_only_powertrain():
+    return SimpleNamespace(effect="powertrain_loss", parameters={"idle_w": 0.0, "copper_w_per_kn2": 0.0, "speed_w_per_mps": 22.0}, explanation="powertrain losses")
+
+
+@pytest.mark.parametrize("period_s, slow", [(1.0, False), (0.2, False), (2.0, True)])
+def test_a_speed_only_powertrain_loss_on_a_slow_log_says_it_may_be_the_gaps(period_s, slow):
+    """0.5 Hz fleets with a concealed rolling_speed (two seeds of five) add a powertrain loss of
+    its speed term alone that the same fleets at 1 Hz do not: logged that slowly, the report says
+    so; at 1 Hz or faster it keeps only the table-check note."""
+    pt = _speed_only_powertrain()
+    _note_mass_signature([pt], period_s)
+    assert "check the table's rolling_resistance_coefficient and curb_mass_kg" in pt.explanation
+    assert ("speed changes between samples leave unseen" in pt.explanation) is slow
+    if slow:
+        assert f"logged every {period_s:.1f} s" in pt.explanation
+
+
+def test_a_full_powertrain_loss_gets_no_note():
+    pt = SimpleNamespace(effect="powertrain_loss", parameters={"idle_w": 230.0, "copper_w_per_kn2": 166.0, "speed_w_per_mps": 38.0}, explanation="powertrain losses")
+    _note_mass_signature([pt], 2.0)
+    assert pt.explanation == "powertrain losses"
