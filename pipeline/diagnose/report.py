@@ -70,8 +70,10 @@ def markdown_summary(d) -> str:
         )
     def near_miss_lines():
         return [
-            f"- `{m['effect']}` (not accepted): held-out gain {m['improvement_pct']:.1f} % against {m['null_improvement_pct']:.1f} % for its null; "
-            f"{m['why_not']}" + (f"; parameters if it were: {_parameter_text(m['parameters_if_accepted'], {})}" if m["parameters_if_accepted"] else "")
+            f"- `{m['effect']}` (not accepted): held-out gain {m['improvement_pct']:.1f} %"
+            + (f" against {m['null_improvement_pct']:.1f} % for its null; " if m["null_improvement_pct"] is not None else "; ")
+            + f"{m['why_not']}"
+            + (f"; parameters if it were: {_parameter_text(m['parameters_if_accepted'], {})}" if m["parameters_if_accepted"] else "")
             for m in d.near_misses
         ]
 

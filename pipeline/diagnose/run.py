@@ -431,6 +431,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     for _step in range(MAX_FINDINGS):
         results = []
+        energy_rejected.clear()  # only the last round's rejections stand: earlier ones were judged beside a model since changed
         sc_halves = sel.score(current, blocks, "halves", n_trips)
         for term in remaining:
             th = best_threshold(term, current)
@@ -489,7 +490,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             if r[6] < ENERGY_CHECK_P:
                 break
             m_before, m_after = metrics(judged_against(r[0])[1].pred), metrics(r[3].pred)
-            if m_after["trip_energy_mape_pct"] <= m_before["trip_energy_mape_pct"]:
+            if not m_after["trip_energy_mape_pct"] > m_before["trip_energy_mape_pct"]:  # (a NaN MAPE decides nothing)
                 break
             log.info("%-24s p %.1e only, and held-out trip MAPE %.2f -> %.2f %%: not accepted", r[0].effect, r[6], m_before["trip_energy_mape_pct"], m_after["trip_energy_mape_pct"])
             eligible.remove(r)
@@ -506,8 +507,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     # backward pass: drop a term the others made redundant
     changed, dropped_any = True, False
+    first_effect = accepted[0][0].effect if accepted else None  # accepted against the base alone
     dropped: list[dict] = []  # for the report's "not accepted": taken by the forward search, then dropped
-    while changed and len(accepted) > 1:
+    while changed and accepted:
         changed = False
         scheme = _scheme(current)  # both sides judged alike, or a per-trip term would look useless
         full = sel.score(current, blocks, scheme, n_trips)
@@ -516,14 +518,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             sc = sel.score(without, blocks, scheme, n_trips)
             if sel.gain_pct(sc, full) < sel.MIN_MARGIN_PCT:
                 log.info("backward pass: %s made redundant", item[0].effect)
-                dropped.append(_dropped_entry(item, sel.gain_pct(sc, full), None, None, "made redundant by the findings accepted after it"))
+                dropped.append(_dropped_entry(item, sel.gain_pct(sc, full), None, "accepted at first, then made redundant by the other findings"))
                 accepted.pop(i)
                 current = without
                 changed = dropped_any = True
                 break
         if changed:
             continue
-        # Each term must still pass the forward rule as if it had been added last: a flexible term
+        # Each term must still pass the forward rule (margin, p, trip energy) as if it had been added last: a flexible term
         # taken first on the strength of its p over trips, then mostly replaced by the effect it
         # stood in for, keeps a sliver of SSE above the margin but no longer beats its own null
         # (0.5 Hz rolling_speed fleet: powertrain_loss 16.4 % first, 0.1 % beside rolling_speed).
@@ -533,6 +535,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term, th = item[0], item[1]
             if n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS:
                 continue
+            if len(accepted) == 1 and term.effect == first_effect:
+                continue  # alone, "as if last" is the forward test it passed: a fresh null would only redraw it
             without = [gg for gg in current if gg is not item[2]]
             sc = sel.score(without, blocks, scheme, n_trips)
             gain = sel.gain_pct(sc, full)
@@ -541,11 +545,24 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
             pval = sel.p_value(sc, full, active_trips)
             log.info("backward pass: %-24s as if last: gain %.2f %%  null %.2f %%  p %.1e", term.effect, gain, null, pval)
-            if not sel.accepted(gain, null, pval, per_trip=term.per_trip) and (weakest is None or gain - max(null, 0.0) < weakest[1]):
-                weakest = (i, gain - max(null, 0.0), gain, null, pval)
+            # The margin over the null and p, not the null factor: a winter fleet's heater (every trip
+            # cold, so the trip-scrambled null keeps most of the load) passed only beside a
+            # rolling_temperature the pass then found redundant, 73.4 % against 64.7 %: 8.7 points
+            # of margin, below 1.25 x the null.
+            why = ""
+            if gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
+                why = "accepted at first, then no longer beat its null beside the other findings"
+            elif pval >= sel.MAX_P:
+                why = f"accepted at first, then no longer consistent across trips beside the other findings (p = {pval:.2g})"
+            elif pval >= ENERGY_CHECK_P:
+                m_without, m_with = metrics(sc.pred)["trip_energy_mape_pct"], metrics(full.pred)["trip_energy_mape_pct"]
+                if m_with > m_without:
+                    why = f"accepted at first, then, at p = {pval:.2g} only, made the held-out trip energies worse beside the other findings (MAPE {m_without:.2f} -> {m_with:.2f} %)"
+            if why and (weakest is None or gain - max(null, 0.0) < weakest[1]):
+                weakest = (i, gain - max(null, 0.0), gain, null, why)
         if weakest is not None:
             item = accepted.pop(weakest[0])
-            dropped.append(_dropped_entry(item, *weakest[2:], "accepted at first, then no longer beat its null beside the later findings"))
+            dropped.append(_dropped_entry(item, weakest[2], weakest[3], weakest[4]))
             log.info("backward pass: %s no longer beats its null beside the others", item[0].effect)
             current = [gg for gg in current if gg is not item[2]]
             changed = dropped_any = True
@@ -578,9 +595,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term, th = item[0], item[1]
             scheme = "halves" if (term.per_trip or _scheme(prefix) == "halves") else "folds"
             sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
-            null = sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
+            few = n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS  # keeps its permutation null and p
+            null = item[4] if few else sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
             act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
-            pval = item[5] if n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS else sel.p_value(sc_b, sc_a, np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0)
+            pval = item[5] if few else sel.p_value(sc_b, sc_a, np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0)
             item = (term, th, item[2], sel.gain_pct(sc_b, sc_a), null, pval, *item[6:])
         prefix = [*prefix, item[2]]
         accepted[i] = (*item[:7], before_i, metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred))
@@ -625,9 +643,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     found = {item[0].effect for item in accepted}
     energy_misses = [
         {"effect": eff, "improvement_pct": round(r[4], 2), "null_improvement_pct": round(r[5], 2), "p_value": float(f"{r[6]:.3g}"),
-         "why_not": f"beats its null at p = {r[6]:.2g} only, and would make the held-out trip energies worse (MAPE {mb:.2f} -> {ma:.2f} %)",
+         "why_not": f"beats its null at p = {r[6]:.2g} only, and would make the held-out trip energies worse (MAPE {mb:.2f} -> {ma:.2f} %)"
+         + (f"; {_grid_edge_note(r[0], r[1])}" if _grid_edge_note(r[0], r[1]) else ""),
          "parameters_if_accepted": {r[0].threshold_name: r[1]} if r[0].threshold_name and isinstance(r[1], float) else {}}
-        for eff, (r, mb, ma) in energy_rejected.items() if eff not in found
+        for eff, (r, mb, ma) in energy_rejected.items() if eff not in found and eff not in {m["effect"] for m in dropped}
     ]
     listed = {m["effect"] for m in dropped + energy_misses}
     near_misses = dropped + energy_misses + [m for m in _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col) if m["effect"] not in listed]
@@ -702,7 +721,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
-            if edge := _grid_edge_note(term, th):
+            if edge := _grid_edge_note(term, th, skip=_unidentified_thresholds(term, unknown)):
                 explanation += f"; {edge}"
             if wide := _wide_threshold_note(term, profiles.get(term.effect)):
                 explanation += f"; {wide}"
@@ -852,12 +871,13 @@ def _scheme(groups) -> str:
 
 
 
-def _dropped_entry(item, gain: float, null: float | None, pval: float | None, why: str) -> dict:
-    """A near-miss entry for a term the backward pass dropped: its figures beside the others."""
+def _dropped_entry(item, gain: float, null: float | None, why: str) -> dict:
+    """A near-miss entry for a term the backward pass dropped: its figures beside the others
+    (``null`` None: a term made redundant, whose null was not measured)."""
+    edge = _grid_edge_note(item[0], item[1])
     return {
-        "effect": item[0].effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(null if null is not None else 0.0, 2),
-        "p_value": float(f"{pval:.3g}") if pval is not None else None,
-        "why_not": why + (f" (p = {pval:.2g} over trips)" if pval is not None else ""), "parameters_if_accepted": {},
+        "effect": item[0].effect, "improvement_pct": round(gain, 2), "null_improvement_pct": None if null is None else round(null, 2),
+        "p_value": None, "why_not": why + (f"; {edge}" if edge else ""), "parameters_if_accepted": {},
     }
 
 
@@ -915,13 +935,21 @@ def _unexplained_hint(correlates: dict[str, float]) -> str:
     return ""
 
 
-def _grid_edge_note(term, th) -> str:
+def _grid_edge_note(term, th, skip: tuple[str, ...] | list[str] = ()) -> str:
     """A note when a profiled threshold is the first or last of its grid: a bound, not an estimate
-    (a near miss's 5 kW regen cap on an outside fleet, at the foot of its 5-100 kW grid, read as a value)."""
+    (a near miss's 5 kW regen cap on an outside fleet, at the foot of its 5-100 kW grid, read as a value).
+
+    ``skip``: thresholds reported as null (an onset no data supports), which need no note. The
+    second threshold (cooling) is searched above the first only, so its lowest is the first above.
+    """
     if not term.grid or th is None:
         return ""
     notes = []
-    for name, grid, value in ((term.threshold_name, term.grid, th[0] if isinstance(th, tuple) else th), (term.threshold2_name, term.grid2, th[1] if isinstance(th, tuple) else None)):
+    first = th[0] if isinstance(th, tuple) else th
+    grid2 = tuple(c for c in term.grid2 if c > first) if isinstance(th, tuple) else ()
+    for name, grid, value in ((term.threshold_name, term.grid, first), (term.threshold2_name, grid2, th[1] if isinstance(th, tuple) else None)):
+        if name in skip:
+            continue
         if grid and value is not None and value in (grid[0], grid[-1]):
             end = "lowest" if value == grid[0] else "highest"
             notes.append(f"{name} = {value:g} is the {end} value searched ({grid[0]:g} to {grid[-1]:g}): a bound of the search, not an estimate")
@@ -1066,6 +1094,13 @@ def _note_mass_signature(findings: list, period_s: float = 1.0) -> None:
         )
         pt.explanation += note
         inertia.explanation += note
+    elif pt is not None and pt.parameters.get("idle_w", 0.0) > 0.0 and pt.parameters.get("speed_w_per_mps", 0.0) < 2.0 and pt.parameters.get("copper_w_per_kn2", 0.0) < 25.0:
+        # a constant draw alone: the table's auxiliary_power_w 150 W low on a null fleet came back
+        # as an idle loss of 142 W with nothing else (a code review's reproduction)
+        pt.explanation += (
+            f"; only its idle part is non-zero, a constant {pt.parameters['idle_w']:.0f} W drawn moving and standing, which is also what an "
+            "auxiliary_power_w too low in the vehicle table would give: check the table before reading it as a powertrain loss"
+        )
     elif speed_only:
         pt.explanation += (
             "; only its speed term is non-zero, a loss in proportion to v, which is also what a rolling resistance or a curb mass above the "
@@ -1112,7 +1147,7 @@ def _where(term, th) -> str:
         "regen_power_limit": f"braking samples asking more than {th} kW of regeneration",
         "auxiliary_load": f"all samples, more below {th[0]} degC and above {th[1]} degC, standing included" if isinstance(th, tuple) else "all samples, standing included",
         "air_density": "aerodynamic drag at speed, scaled across trips by temperature",
-        "rolling_temperature": "rolling resistance in the cold",
+        "rolling_temperature": "rolling resistance away from 20 degC (mostly in the cold)",
         "rolling_speed": "rolling resistance at high speed",
         "rolling_surface": "rolling resistance on non-highway surfaces",
         "rotational_inertia": "accelerating and braking samples",

@@ -374,7 +374,7 @@ TERMS: tuple[Term, ...] = (
         active=lambda st, _: np.ones(st.v.size, bool),
         null_columns=_powertrain_null_columns,
         parameters=lambda c, th, ctx: dict(c),
-        explanation=lambda p: f"powertrain losses depend on torque and speed, with {max(p['idle_w'], 0.0):.0f} W at standstill (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
+        explanation=lambda p: f"powertrain losses depend on torque and speed, with an idle loss of {max(p['idle_w'], 0.0):.0f} W (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
     ),
     Term(
         "wheel_slip", _slip, ("slip_coefficient",), ((0.0, 0.5),), "trip", "condition",

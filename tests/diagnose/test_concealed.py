@@ -368,6 +368,28 @@ def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
         assert "signature of a curb mass about 6 % above the vehicle table's" in by[name].explanation, by[name].explanation
 
 
+def test_an_auxiliary_power_too_low_in_the_table_is_named_as_such(tmp_path):
+    """No concealed effect, but every auxiliary_power_w of the vehicle table 150 W low: a constant
+    draw moving and standing, which the powertrain term's idle part takes (142 W, nothing else;
+    the old standstill-only idle column made it a 5 kW regen cap). The finding must say it is
+    also the signature of the table's aux power being low."""
+    from pipeline import run
+    from pipeline.diagnose.run import diagnose
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=1, n_vehicles=4, trips_per_vehicle=10))
+    table = pl.read_csv(sim.out_dir / "vehicles.csv", infer_schema_length=0)
+    low = (pl.col("auxiliary_power_w").cast(pl.Float64) - 150.0).round(0).cast(pl.Int64).cast(pl.String)
+    table.with_columns(pl.when(pl.col("auxiliary_power_w").is_not_null()).then(low).otherwise(None).alias("auxiliary_power_w")).write_csv(sim.out_dir / "vehicles.csv")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    by = {f.effect: f for f in d.findings}
+    assert list(by)[:1] == ["powertrain_loss"], list(by)
+    assert by["powertrain_loss"].parameters["idle_w"] == pytest.approx(150.0, rel=0.25)
+    assert "auxiliary_power_w too low in the vehicle table" in by["powertrain_loss"].explanation
+
+
 def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing():
     """Every parameter of the heating side null (no battery trip cold enough): the explanation is
     built all the same (it formatted aux_power_w_at_0c with :.0f and raised TypeError on None)."""
@@ -435,8 +457,8 @@ def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
     """Logged at 0.5 Hz, a concealed rolling_speed: the forward search took powertrain_loss first
     (gain 16.4 % against 6.0 % for its null, the smaller p over trips), then rolling_speed. Beside
     rolling_speed the powertrain loss keeps 0.14 % of the squared error (above the 0.1 % margin,
-    so the old backward pass kept it) but no longer beats its null (p 0.23): every finding must
-    still pass the forward rule as if added last. The dropped term is listed as not accepted, and
+    so the old backward pass kept it) but its per-trip improvements are no longer consistent
+    (p 0.23): every finding must still pass the forward rule as if added last. The dropped term is listed as not accepted, and
     rolling_speed's evidence is the one measured without it."""
     from pipeline import run
     from pipeline.diagnose.report import markdown_summary
@@ -453,7 +475,7 @@ def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
     assert lo <= truth <= hi, (lo, truth, hi)
     assert d.findings[0].gain_pct > 10.0  # measured against the base model, not beside the dropped term
     dropped = [m for m in d.near_misses if m["effect"] == "powertrain_loss"]
-    assert dropped and "no longer beat its null" in dropped[0]["why_not"]
+    assert dropped and "no longer consistent across trips beside the other findings (p = 0.2" in dropped[0]["why_not"]
     assert "`powertrain_loss` (not accepted)" in markdown_summary(d)
 
 

@@ -30,3 +30,11 @@ def test_a_full_powertrain_loss_gets_no_note():
     pt = SimpleNamespace(effect="powertrain_loss", parameters={"idle_w": 230.0, "copper_w_per_kn2": 166.0, "speed_w_per_mps": 38.0}, explanation="powertrain losses")
     _note_mass_signature([pt], 2.0)
     assert pt.explanation == "powertrain losses"
+
+
+def test_an_idle_only_powertrain_loss_says_it_may_be_the_tables_aux_power():
+    """A null fleet whose table states every auxiliary_power_w 150 W low came back as an idle loss
+    of 142 W with no speed or copper part: the same constant as a wrong table, and said to be."""
+    pt = SimpleNamespace(effect="powertrain_loss", parameters={"idle_w": 141.7, "copper_w_per_kn2": 0.0, "speed_w_per_mps": 0.0}, explanation="powertrain losses")
+    _note_mass_signature([pt], 1.0)
+    assert "a constant 142 W drawn moving and standing" in pt.explanation and "auxiliary_power_w too low in the vehicle table" in pt.explanation
