@@ -525,11 +525,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 break
         if changed:
             continue
-        # Each term must still pass the forward rule (margin, p, trip energy) as if it had been added last: a flexible term
-        # taken first on the strength of its p over trips, then mostly replaced by the effect it
-        # stood in for, keeps a sliver of SSE above the margin but no longer beats its own null
-        # (0.5 Hz rolling_speed fleet: powertrain_loss 16.4 % first, 0.1 % beside rolling_speed).
-        # Few-trip terms passed by permutation are exempt: their p cannot reach MAX_P.
+        # Each term must still pass the forward rule (margin, p, trip energy) as if it had been
+        # added last: a flexible term taken first on the strength of its p over trips, then mostly
+        # replaced by the effect it stood in for, keeps a sliver of SSE above the margin but is no
+        # longer consistent across trips (0.5 Hz rolling_speed fleet: powertrain_loss 16.4 % first,
+        # 0.14 % beside rolling_speed at p 0.23). Few-trip terms passed by permutation are exempt:
+        # their p cannot reach MAX_P.
         weakest = None
         for i, item in enumerate(accepted):
             term, th = item[0], item[1]
@@ -563,7 +564,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if weakest is not None:
             item = accepted.pop(weakest[0])
             dropped.append(_dropped_entry(item, weakest[2], weakest[3], weakest[4]))
-            log.info("backward pass: %s no longer beats its null beside the others", item[0].effect)
+            log.info("backward pass: %s dropped: %s", item[0].effect, weakest[4])
             current = [gg for gg in current if gg is not item[2]]
             changed = dropped_any = True
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
