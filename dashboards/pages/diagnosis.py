@@ -183,8 +183,10 @@ def finding_detail(finding: dict | None, report: dict):
     rows = []
     for name, value in params.items():
         if isinstance(value, dict):
+            per = intervals.get(name) if isinstance(intervals.get(name), dict) else {}
             for k, v in list(value.items())[:50]:
-                rows.append(html.Tr([html.Td(f"{name} [{k}]"), html.Td(_num(v)), html.Td("—"), html.Td("—")]))
+                lo, hi = per.get(k) or [None, None]
+                rows.append(html.Tr([html.Td(f"{name} [{k}]"), html.Td(_num(v)), html.Td(_num(lo) if lo is not None else "—"), html.Td(_num(hi) if hi is not None else "—")]))
         else:
             ci = intervals.get(name) or [None, None]
             rows.append(html.Tr([html.Td(name), html.Td(_num(value)), html.Td(_num(ci[0])), html.Td(_num(ci[1]))]))

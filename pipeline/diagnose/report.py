@@ -48,7 +48,8 @@ def _parameter_text(params: dict, intervals: dict) -> str:
     for name, v in params.items():
         if isinstance(v, dict):
             items = list(v.items())
-            shown = ", ".join(f"{k} {_num(x)}" for k, x in items[:12])
+            per = intervals.get(name) if isinstance(intervals.get(name), dict) else {}
+            shown = ", ".join(f"{k} {_num(x)}" + (f" ({_num(per[k][0])} to {_num(per[k][1])})" if k in per else "") for k, x in items[:12])
             parts.append(f"`{name}`: {shown}" + (f", ... ({len(items)} in all; the JSON report has every one)" if len(items) > 12 else ""))
         else:
             ci = intervals.get(name)

@@ -659,6 +659,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         intervals = {}
         if term.per_trip:
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
+            if term.effect == "payload_mass" and rows.size:
+                resid = y[rows] - np.hstack([gg.X for gg in current])[rows] @ coef_all
+                intervals = {"payload_kg_by_trip": _per_trip_intervals(grp, c, rows, resid, blocks, trip_keys, term.bounds[0])}
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
@@ -744,7 +747,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             )
         findings.append(
             Finding(
-                effect=term.effect, rank=rank, explanation=explanation, parameters=_round(params_), intervals=intervals if not term.per_trip else {},
+                effect=term.effect, rank=rank, explanation=explanation, parameters=_round(params_), intervals=intervals,
                 share_pct=round(share, 1), where=_where(term, th), trips=top, before=before_m, after=after_m,
                 null_gain_pct=round(gain_null, 2), gain_pct=round(gain, 2), p_value=float(f"{pval:.3g}"), alternatives=alternatives,
             )
@@ -1157,6 +1160,34 @@ def _where(term, th) -> str:
         "payload_mass": "the mass-proportional rolling and acceleration terms, differing by trip",
         "wind": "aerodynamic drag at speed, differing by trip and heading",
     }.get(term.effect, "")
+
+
+def _per_trip_intervals(grp, c: np.ndarray, rows: np.ndarray, resid: np.ndarray, blocks, trip_keys: list[str], bounds: tuple[float, float], lags: int = 3) -> dict[str, list[float]]:
+    """95 % intervals of a one-column per-trip term's coefficients (payload kg), trip by trip.
+
+    Each trip's coefficient is its own weighted least squares on its blocks, the rest of the
+    model held at the final fit; its variance is the sandwich of the block scores x w e with a
+    Newey-West (Bartlett) correction over ``lags`` neighbouring blocks (60 s), because a trip's
+    block residuals share grade and filter errors. Clipped to the term's bounds; trips never
+    fitted (no battery data: they get the vehicle's mean) have none.
+    """
+    trips = np.unique(blocks.trip)
+    out = {}
+    btrip = blocks.trip[rows]
+    for i, t in enumerate(trips):
+        m = btrip == t
+        if not m.any():
+            continue
+        x, w, e = grp.X[rows[m], i], blocks.dur[rows[m]], resid[m]
+        sxx = float(np.sum(w * x * x))
+        if sxx <= 0:
+            continue
+        u = w * x * e
+        meat = float(np.sum(u * u)) + 2.0 * sum((1.0 - k / (lags + 1.0)) * float(np.sum(u[k:] * u[:-k])) for k in range(1, min(lags, u.size - 1) + 1))
+        se = np.sqrt(max(meat, 0.0)) / sxx
+        lo, hi = float(np.clip(c[i] - 1.96 * se, *bounds)), float(np.clip(c[i] + 1.96 * se, *bounds))
+        out[trip_keys[t]] = [round(lo, 1), round(hi, 1)]
+    return out
 
 
 def _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols) -> dict:

@@ -146,3 +146,23 @@ def test_diagnosis_page_in_a_real_browser(dash_duo, analysed_db):
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "diagnosis.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]
     assert errors == []
+
+
+def test_finding_detail_lists_per_trip_payload_intervals():
+    """The payload's per-trip estimates come with their 95 % intervals in the detail table."""
+    import json as _json
+
+    from dashboards.pages.diagnosis import finding_detail
+
+    finding = {
+        "rank": 1, "effect": "payload_mass", "explanation": "trips carry payload", "location_where": "moving samples", "share_of_residual_energy_pct": 100.0,
+        "parameters_json": _json.dumps({"payload_kg_by_trip": {"EV01/T001": 502.0, "EV01/T002": 340.0}}),
+        "location_trips_json": "[]", "alternatives_json": "[]",
+        "null_improvement_pct": 1.0, "improvement_pct": 9.0, "p_value": 1e-6,
+        "heldout_before_mape_pct": 12.8, "heldout_after_mape_pct": 6.2, "heldout_before_power_rmse_w": 3000.0, "heldout_after_power_rmse_w": 2500.0,
+    }
+    report = {"findings": [{"rank": 1, "evidence": {"intervals_95pct": {"payload_kg_by_trip": {"EV01/T001": [427.0, 577.0]}}}}]}
+    text = str(finding_detail(finding, report))
+    assert "payload_kg_by_trip [EV01/T001]" in text and "427" in text and "577" in text
+    row2 = text.split("payload_kg_by_trip [EV01/T002]")[1][:200]
+    assert "340" in row2 and "—" in row2  # a trip without an interval shows none
