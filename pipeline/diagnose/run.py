@@ -659,9 +659,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         intervals = {}
         if term.per_trip:
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
-            if term.effect == "payload_mass" and rows.size:
+            if term.effect == "payload_mass" and rows.size:  # (not the wind: see _per_trip_intervals)
                 resid = y[rows] - np.hstack([gg.X for gg in current])[rows] @ coef_all
-                intervals = {"payload_kg_by_trip": _per_trip_intervals(grp, c, rows, resid, blocks, trip_keys, term.bounds[0])}
+                intervals = _per_trip_intervals(term, c, _per_trip_covariances(grp, 1, rows, resid, blocks), trip_keys)
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
@@ -1162,32 +1162,48 @@ def _where(term, th) -> str:
     }.get(term.effect, "")
 
 
-def _per_trip_intervals(grp, c: np.ndarray, rows: np.ndarray, resid: np.ndarray, blocks, trip_keys: list[str], bounds: tuple[float, float], lags: int = 3) -> dict[str, list[float]]:
-    """95 % intervals of a one-column per-trip term's coefficients (payload kg), trip by trip.
+def _per_trip_covariances(grp, k: int, rows: np.ndarray, resid: np.ndarray, blocks, lags: int = 3) -> dict[int, tuple[int, np.ndarray]]:
+    """(column index, k x k covariance) of each trip's coefficients of a per-trip term, by trip code.
 
-    Each trip's coefficient is its own weighted least squares on its blocks, the rest of the
-    model held at the final fit; its variance is the sandwich of the block scores x w e with a
-    Newey-West (Bartlett) correction over ``lags`` neighbouring blocks (60 s), because a trip's
-    block residuals share grade and filter errors. Clipped to the term's bounds; trips never
-    fitted (no battery data: they get the vehicle's mean) have none.
+    Each trip's coefficients are their own weighted least squares on its blocks, the rest of the
+    model held at the final fit; the covariance is the sandwich of the block scores x w e with a
+    Newey-West (Bartlett) correction over ``lags`` neighbouring blocks, because a trip's block
+    residuals share grade and filter errors. (3 blocks, 30 s: the payload truth fell inside the
+    95 % interval on 94-97 % of trips of three fleets; 6 and 12 blocks gave 88-94 and 82-91 %.)
+    Trips never fitted have none.
     """
-    trips = np.unique(blocks.trip)
     out = {}
     btrip = blocks.trip[rows]
-    for i, t in enumerate(trips):
+    for i, t in enumerate(np.unique(blocks.trip)):
         m = btrip == t
         if not m.any():
             continue
-        x, w, e = grp.X[rows[m], i], blocks.dur[rows[m]], resid[m]
-        sxx = float(np.sum(w * x * x))
-        if sxx <= 0:
+        X, w, e = grp.X[rows[m]][:, i * k : (i + 1) * k], blocks.dur[rows[m]], resid[m]
+        bread = X.T @ (X * w[:, None])
+        if np.linalg.matrix_rank(bread) < k:
             continue
-        u = w * x * e
-        meat = float(np.sum(u * u)) + 2.0 * sum((1.0 - k / (lags + 1.0)) * float(np.sum(u[k:] * u[:-k])) for k in range(1, min(lags, u.size - 1) + 1))
-        se = np.sqrt(max(meat, 0.0)) / sxx
-        lo, hi = float(np.clip(c[i] - 1.96 * se, *bounds)), float(np.clip(c[i] + 1.96 * se, *bounds))
-        out[trip_keys[t]] = [round(lo, 1), round(hi, 1)]
+        u = X * (w * e)[:, None]
+        meat = u.T @ u
+        for lag in range(1, min(lags, u.shape[0] - 1) + 1):
+            g = u[lag:].T @ u[:-lag]
+            meat += (1.0 - lag / (lags + 1.0)) * (g + g.T)
+        inv = np.linalg.inv(bread)
+        out[int(t)] = (i, inv @ meat @ inv)
     return out
+
+
+def _per_trip_intervals(term, c: np.ndarray, cov: dict[int, tuple[int, np.ndarray]], trip_keys: list[str]) -> dict[str, dict[str, list[float]]]:
+    """95 % intervals of the per-trip payloads [kg], trip key -> [low, high], within the term's bounds.
+
+    (Per-trip headwinds built the same way held the truth on only 76-82 % of trips: the wind takes
+    road-load errors a whole trip shares, which no within-trip variance sees. They get none.)
+    """
+    out = {}
+    lo_b, hi_b = term.bounds[0]
+    for t, (i, V) in cov.items():
+        est, se = float(c[i]), float(np.sqrt(max(V[0, 0], 0.0)))
+        out[trip_keys[t]] = [round(float(np.clip(est - 1.96 * se, lo_b, hi_b)), 1), round(float(np.clip(est + 1.96 * se, lo_b, hi_b)), 1)]
+    return {"payload_kg_by_trip": out}
 
 
 def _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols) -> dict:
