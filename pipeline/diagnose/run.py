@@ -58,6 +58,7 @@ FEW_TRIPS_MIN_GAIN_PCT = 1.0
 # got worse (a 2 Hz cutoff, an inertia factor of 1.087: the baseline's own bias showing) had
 # p 2e-6 and 1e-6.
 ENERGY_CHECK_P = 1e-3
+REGEN_LIMITS = ("regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit")
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
@@ -536,7 +537,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term, th = item[0], item[1]
             if n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS:
                 continue
-            if len(accepted) == 1 and term.effect == first_effect:
+            if len(accepted) == 1 and term.effect == first_effect and term.effect not in REGEN_LIMITS:
                 continue  # alone, "as if last" is the forward test it passed: a fresh null would only redraw it
             without = [gg for gg in current if gg is not item[2]]
             sc = sel.score(without, blocks, scheme, n_trips)
@@ -551,7 +552,20 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             # rolling_temperature the pass then found redundant, 73.4 % against 64.7 %: 8.7 points
             # of margin, below 1.25 x the null.
             why = ""
-            if gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
+            if term.effect in REGEN_LIMITS and not why:
+                # A regen limit must also beat its null beside a fleet-wide scale of the recovery:
+                # where the baseline recovers a few % too much at every speed (an outside
+                # generator: 5-10 %), a 24 km/h "cutoff" losing 28 % of it took a slice of that.
+                scale_grp = sel.Group("base:regen_scale", block_cols(st.regen_battery_w[:, None]), np.array([-0.3]), np.array([0.3]))
+                sc_s = sel.score([*without, scale_grp], blocks, scheme, n_trips)
+                gain_s = sel.gain_pct(sc_s, sel.score([*current, scale_grp], blocks, scheme, n_trips))
+                null_s = sel.gain_pct(sc_s, sel.score([*without, scale_grp, null_group(term, th)], blocks, scheme, n_trips))
+                log.info("backward pass: %-24s beside a regen scale: gain %.2f %%  null %.2f %%", term.effect, gain_s, null_s)
+                if gain_s - max(null_s, 0.0) <= sel.MIN_MARGIN_PCT:
+                    why = f"accepted at first, but a fleet-wide scale of the regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): read it as the table's regen efficiency being off"
+            if why:
+                pass
+            elif gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
                 why = "accepted at first, then no longer beat its null beside the other findings"
             elif pval >= sel.MAX_P:
                 why = f"accepted at first, then no longer consistent across trips beside the other findings (p = {pval:.2g})"

@@ -398,6 +398,28 @@ def test_an_auxiliary_power_too_low_in_the_table_is_named_as_such(tmp_path):
     assert "auxiliary_power_w too low in the vehicle table" in by["powertrain_loss"].explanation
 
 
+def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(tmp_path):
+    """No concealed effect, but the table's regen efficiencies 0.05 too high: the baseline
+    recovers too much in every braking, and a regen power cap took the hardest of it (accepted
+    before). Beside a fleet-wide scale of the recovered power it no longer beats its null, so it is
+    dropped and listed with that reason (an outside generator's spurious cutoff beside a heater
+    went the same way)."""
+    from pipeline import run
+    from pipeline.diagnose.run import diagnose
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=1, n_vehicles=4, trips_per_vehicle=10))
+    table = pl.read_csv(sim.out_dir / "vehicles.csv", infer_schema_length=0)
+    high = (pl.col("regen_efficiency").cast(pl.Float64) + 0.05).round(3).cast(pl.String)
+    table.with_columns(pl.when(pl.col("regen_efficiency").is_not_null()).then(high).otherwise(None).alias("regen_efficiency")).write_csv(sim.out_dir / "vehicles.csv")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    assert not {f.effect for f in d.findings} & {"regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit"}, [f.effect for f in d.findings]
+    missed = {m["effect"]: m["why_not"] for m in d.near_misses}
+    assert "fleet-wide scale of the regenerated power explains it as well" in missed.get("regen_power_limit", ""), d.near_misses
+
+
 def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing():
     """Every parameter of the heating side null (no battery trip cold enough): the explanation is
     built all the same (it formatted aux_power_w_at_0c with :.0f and raised TypeError on None)."""
@@ -502,6 +524,7 @@ def test_marginal_evidence_must_not_cost_trip_energy(concealed, monkeypatch, ene
     monkeypatch.setattr(sel, "MIN_MARGIN_PCT", 0.0)
     monkeypatch.setattr(sel, "NULL_FACTOR", 1.0)
     monkeypatch.setattr(diagnose_run, "ENERGY_CHECK_P", energy_check_p)
+    monkeypatch.setattr(diagnose_run, "REGEN_LIMITS", ())  # the regen-scale re-test would drop the cap too: the energy rule alone here
     d = diagnose_run.diagnose(case.db)
     worse = [f for f in d.findings if f.after["trip_energy_mape_pct"] > f.before["trip_energy_mape_pct"]]
     if kept:
