@@ -186,7 +186,7 @@ def finding_detail(finding: dict | None, report: dict):
             per = intervals.get(name) if isinstance(intervals.get(name), dict) else {}
             for k, v in list(value.items())[:50]:
                 lo, hi = per.get(k) or [None, None]
-                rows.append(html.Tr([html.Td(f"{name} [{k}]"), html.Td(_num(v)), html.Td(_num(lo) if lo is not None else "—"), html.Td(_num(hi) if hi is not None else "—")]))
+                rows.append(html.Tr([html.Td(f"{name} [{k}]"), html.Td(_num(v)), html.Td(_num(lo)), html.Td(_num(hi))]))
         else:
             ci = intervals.get(name) or [None, None]
             rows.append(html.Tr([html.Td(name), html.Td(_num(value)), html.Td(_num(ci[0])), html.Td(_num(ci[1]))]))

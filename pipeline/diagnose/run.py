@@ -389,6 +389,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 mapping[u] = base_code + int(lab)
         return np.array([mapping[u] for u in unit])
 
+    def acting_trips(term, th) -> np.ndarray:
+        """Per trip code: the term acts on at least one of its samples (the trips its p is taken over)."""
+        act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
+        return np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
+
     def null_group(term, th):
         """The term with its own covariate scrambled (terms.py ``null_kind``), a fresh draw per call."""
         if term.per_trip:
@@ -442,8 +447,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             gain = sel.gain_pct(before, after)
             gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
             # significance over the trips where the term acts at all
-            act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
-            active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
+            active_trips = acting_trips(term, th)
             pval = sel.p_value(before, after, active_trips)
             n_active_trips[term.effect] = int((active_trips & (fold_t >= 0)).sum())
             results.append((term, th, grp, after, gain, gain_null, pval))
@@ -510,13 +514,16 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     changed, dropped_any = True, False
     first_effect = accepted[0][0].effect if accepted else None  # accepted against the base alone
     dropped: list[dict] = []  # for the report's "not accepted": taken by the forward search, then dropped
+    regen_scale = sel.Group("base:regen_scale", block_cols(st.regen_battery_w[:, None]), np.array([-0.3]), np.array([0.3]))
     while changed and accepted:
         changed = False
         scheme = _scheme(current)  # both sides judged alike, or a per-trip term would look useless
         full = sel.score(current, blocks, scheme, n_trips)
+        full_scaled = None  # the model beside a fleet-wide regen scale, scored once a regen limit asks
+        # the model without each term, and its score: shared by both tests below
+        leave_out = [(w, sel.score(w, blocks, scheme, n_trips)) for w in ([gg for gg in current if gg is not item[2]] for item in accepted)]
         for i, item in enumerate(accepted):
-            without = [gg for gg in current if gg is not item[2]]
-            sc = sel.score(without, blocks, scheme, n_trips)
+            without, sc = leave_out[i]
             if sel.gain_pct(sc, full) < sel.MIN_MARGIN_PCT:
                 log.info("backward pass: %s made redundant", item[0].effect)
                 dropped.append(_dropped_entry(item, sel.gain_pct(sc, full), None, "accepted at first, then made redundant by the other findings"))
@@ -539,32 +546,30 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 continue
             if len(accepted) == 1 and term.effect == first_effect and term.effect not in REGEN_LIMITS:
                 continue  # alone, "as if last" is the forward test it passed: a fresh null would only redraw it
-            without = [gg for gg in current if gg is not item[2]]
-            sc = sel.score(without, blocks, scheme, n_trips)
+            without, sc = leave_out[i]
             gain = sel.gain_pct(sc, full)
             null = sel.gain_pct(sc, sel.score([*without, null_group(term, th)], blocks, scheme, n_trips))
-            act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
-            active_trips = np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
-            pval = sel.p_value(sc, full, active_trips)
+            pval = sel.p_value(sc, full, acting_trips(term, th))
             log.info("backward pass: %-24s as if last: gain %.2f %%  null %.2f %%  p %.1e", term.effect, gain, null, pval)
             # The margin over the null and p, not the null factor: a winter fleet's heater (every trip
             # cold, so the trip-scrambled null keeps most of the load) passed only beside a
             # rolling_temperature the pass then found redundant, 73.4 % against 64.7 %: 8.7 points
             # of margin, below 1.25 x the null.
             why = ""
-            if term.effect in REGEN_LIMITS and not why:
+            if term.effect in REGEN_LIMITS:
                 # A regen limit must also beat its null beside a fleet-wide scale of the recovery:
                 # where the baseline recovers a few % too much at every speed (an outside
                 # generator: 5-10 %), a 24 km/h "cutoff" losing 28 % of it took a slice of that.
-                scale_grp = sel.Group("base:regen_scale", block_cols(st.regen_battery_w[:, None]), np.array([-0.3]), np.array([0.3]))
-                sc_s = sel.score([*without, scale_grp], blocks, scheme, n_trips)
-                gain_s = sel.gain_pct(sc_s, sel.score([*current, scale_grp], blocks, scheme, n_trips))
-                null_s = sel.gain_pct(sc_s, sel.score([*without, scale_grp, null_group(term, th)], blocks, scheme, n_trips))
+                if full_scaled is None:
+                    full_scaled = sel.score([*current, regen_scale], blocks, scheme, n_trips)
+                sc_s = sel.score([*without, regen_scale], blocks, scheme, n_trips)
+                gain_s = sel.gain_pct(sc_s, full_scaled)
+                null_s = sel.gain_pct(sc_s, sel.score([*without, regen_scale, null_group(term, th)], blocks, scheme, n_trips))
                 log.info("backward pass: %-24s beside a regen scale: gain %.2f %%  null %.2f %%", term.effect, gain_s, null_s)
                 if gain_s - max(null_s, 0.0) <= sel.MIN_MARGIN_PCT:
                     why = f"accepted at first, but a fleet-wide scale of the regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): read it as the table's regen efficiency being off"
             if why:
-                pass
+                pass  # the first rule that fails names the reason
             elif gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
                 why = "accepted at first, then no longer beat its null beside the other findings"
             elif pval >= sel.MAX_P:
@@ -612,8 +617,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
             few = n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS  # keeps its permutation null and p
             null = item[4] if few else sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
-            act = term.active(st, th) if term.active else np.ones(st.v.size, bool)
-            pval = item[5] if few else sel.p_value(sc_b, sc_a, np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0)
+            pval = item[5] if few else sel.p_value(sc_b, sc_a, acting_trips(term, th))
             item = (term, th, item[2], sel.gain_pct(sc_b, sc_a), null, pval, *item[6:])
         prefix = [*prefix, item[2]]
         accepted[i] = (*item[:7], before_i, metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred))
@@ -655,17 +659,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             for i, gg in enumerate(current):
                 coef_ci[id(gg)] = ci[offsets[i] : offsets[i + 1]]
 
-    found = {item[0].effect for item in accepted}
-    energy_misses = [
-        {"effect": eff, "improvement_pct": round(r[4], 2), "null_improvement_pct": round(r[5], 2), "p_value": float(f"{r[6]:.3g}"),
-         "why_not": f"beats its null at p = {r[6]:.2g} only, and would make the held-out trip energies worse (MAPE {mb:.2f} -> {ma:.2f} %)"
-         + (f"; {_grid_edge_note(r[0], r[1])}" if _grid_edge_note(r[0], r[1]) else ""),
-         "parameters_if_accepted": {r[0].threshold_name: r[1]} if r[0].threshold_name and isinstance(r[1], float) else {}}
-        for eff, (r, mb, ma) in energy_rejected.items() if eff not in found and eff not in {m["effect"] for m in dropped}
-    ]
+    not_new = {item[0].effect for item in accepted} | {m["effect"] for m in dropped}
+    energy_misses = [_energy_miss_entry(r, mb, ma) for eff, (r, mb, ma) in energy_rejected.items() if eff not in not_new]
     listed = {m["effect"] for m in dropped + energy_misses}
     near_misses = dropped + energy_misses + [m for m in _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col) if m["effect"] not in listed]
 
+    X_all = np.hstack([gg.X for gg in current]) if current else np.zeros((nb, 0))
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
     for rank, (term, th, grp, gain, gain_null, pval, alternatives, before_m, after_m) in enumerate(accepted, start=1):
@@ -674,8 +673,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if term.per_trip:
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
             if term.effect == "payload_mass" and rows.size:  # (not the wind: see _per_trip_intervals)
-                resid = y[rows] - np.hstack([gg.X for gg in current])[rows] @ coef_all
-                intervals = _per_trip_intervals(term, c, _per_trip_covariances(grp, 1, rows, resid, blocks), trip_keys)
+                intervals = _per_trip_intervals(term, c, _per_trip_variances(grp, rows, y[rows] - X_all[rows] @ coef_all, blocks), trip_keys)
         else:
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
@@ -739,7 +737,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
-            if edge := _grid_edge_note(term, th, skip=_unidentified_thresholds(term, unknown)):
+            if edge := _grid_edge_note(term, th, skip=onset_unknown):
                 explanation += f"; {edge}"
             if wide := _wide_threshold_note(term, profiles.get(term.effect)):
                 explanation += f"; {wide}"
@@ -801,7 +799,6 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             )
         )
     # predictions: out of fold for battery trips, final coefficients for trips without battery data
-    X_all = np.hstack([gg.X for gg in current]) if current else np.zeros((nb, 0))
     corr_all_no_trip = X_all @ coef_pred if current else np.zeros(nb)  # per-trip unknowns at their vehicle's (or the fleet's) mean
     e_oof = np.bincount(btrip, weights=np.where(np.isfinite(oof), oof, 0.0) * blocks.dur, minlength=n_trips) / 3.6e6
     e_full = np.bincount(btrip, weights=corr_all_no_trip * dur_all, minlength=n_trips) / 3.6e6
@@ -896,6 +893,17 @@ def _dropped_entry(item, gain: float, null: float | None, why: str) -> dict:
     return {
         "effect": item[0].effect, "improvement_pct": round(gain, 2), "null_improvement_pct": None if null is None else round(null, 2),
         "p_value": None, "why_not": why + (f"; {edge}" if edge else ""), "parameters_if_accepted": {},
+    }
+
+
+def _energy_miss_entry(result, mape_before: float, mape_after: float) -> dict:
+    """A near-miss entry for a candidate the trip-energy check (ENERGY_CHECK_P) turned away."""
+    term, th, _grp, _after, gain, gain_null, pval = result
+    edge = _grid_edge_note(term, th)
+    return {
+        "effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"),
+        "why_not": f"beats its null at p = {pval:.2g} only, and would make the held-out trip energies worse (MAPE {mape_before:.2f} -> {mape_after:.2f} %)" + (f"; {edge}" if edge else ""),
+        "parameters_if_accepted": {term.threshold_name: th} if term.threshold_name and isinstance(th, float) else {},
     }
 
 
@@ -1176,11 +1184,11 @@ def _where(term, th) -> str:
     }.get(term.effect, "")
 
 
-def _per_trip_covariances(grp, k: int, rows: np.ndarray, resid: np.ndarray, blocks, lags: int = 3) -> dict[int, tuple[int, np.ndarray]]:
-    """(column index, k x k covariance) of each trip's coefficients of a per-trip term, by trip code.
+def _per_trip_variances(grp, rows: np.ndarray, resid: np.ndarray, blocks, lags: int = 3) -> dict[int, tuple[int, float]]:
+    """(column index, variance) of each trip's coefficient of a one-column per-trip term, by trip code.
 
-    Each trip's coefficients are their own weighted least squares on its blocks, the rest of the
-    model held at the final fit; the covariance is the sandwich of the block scores x w e with a
+    Each trip's coefficient is its own weighted least squares on its blocks, the rest of the
+    model held at the final fit; the variance is the sandwich of the block scores x w e with a
     Newey-West (Bartlett) correction over ``lags`` neighbouring blocks, because a trip's block
     residuals share grade and filter errors. (3 blocks, 30 s: the payload truth fell inside the
     95 % interval on 94-97 % of trips of three fleets; 6 and 12 blocks gave 88-94 and 82-91 %.)
@@ -1190,23 +1198,17 @@ def _per_trip_covariances(grp, k: int, rows: np.ndarray, resid: np.ndarray, bloc
     btrip = blocks.trip[rows]
     for i, t in enumerate(np.unique(blocks.trip)):
         m = btrip == t
-        if not m.any():
+        x, w, e = grp.X[rows[m], i], blocks.dur[rows[m]], resid[m]
+        sxx = float(np.sum(w * x * x))
+        if sxx <= 0.0:
             continue
-        X, w, e = grp.X[rows[m]][:, i * k : (i + 1) * k], blocks.dur[rows[m]], resid[m]
-        bread = X.T @ (X * w[:, None])
-        if np.linalg.matrix_rank(bread) < k:
-            continue
-        u = X * (w * e)[:, None]
-        meat = u.T @ u
-        for lag in range(1, min(lags, u.shape[0] - 1) + 1):
-            g = u[lag:].T @ u[:-lag]
-            meat += (1.0 - lag / (lags + 1.0)) * (g + g.T)
-        inv = np.linalg.inv(bread)
-        out[int(t)] = (i, inv @ meat @ inv)
+        u = w * x * e
+        meat = float(u @ u) + 2.0 * sum((1.0 - lag / (lags + 1.0)) * float(u[lag:] @ u[:-lag]) for lag in range(1, min(lags, u.size - 1) + 1))
+        out[int(t)] = (i, meat / sxx**2)
     return out
 
 
-def _per_trip_intervals(term, c: np.ndarray, cov: dict[int, tuple[int, np.ndarray]], trip_keys: list[str]) -> dict[str, dict[str, list[float]]]:
+def _per_trip_intervals(term, c: np.ndarray, var: dict[int, tuple[int, float]], trip_keys: list[str]) -> dict[str, dict[str, list[float]]]:
     """95 % intervals of the per-trip payloads [kg], trip key -> [low, high], within the term's bounds.
 
     (Per-trip headwinds built the same way held the truth on only 76-82 % of trips: the wind takes
@@ -1214,8 +1216,8 @@ def _per_trip_intervals(term, c: np.ndarray, cov: dict[int, tuple[int, np.ndarra
     """
     out = {}
     lo_b, hi_b = term.bounds[0]
-    for t, (i, V) in cov.items():
-        est, se = float(c[i]), float(np.sqrt(max(V[0, 0], 0.0)))
+    for t, (i, v) in var.items():
+        est, se = float(c[i]), float(np.sqrt(max(v, 0.0)))
         out[trip_keys[t]] = [round(float(np.clip(est - 1.96 * se, lo_b, hi_b)), 1), round(float(np.clip(est + 1.96 * se, lo_b, hi_b)), 1)]
     return {"payload_kg_by_trip": out}
 

@@ -219,18 +219,20 @@ def _powertrain_loss(st: State, _):
     for certain. (Standstill-only everywhere put k0 of the moving samples into the speed
     term: k1 came out 1.2-1.9x the truth on the matrix's powertrain fleets.)
     """
-    standing = st.v < STANDING_MPS
-    force = np.where(st.v > STANDING_MPS, st.wheel_w / np.maximum(st.v, STANDING_MPS), 0.0)
-    idle = standing | (st.aux_from_table if st.aux_from_table is not None else False)
-    return np.column_stack([idle.astype(float), (force / 1000.0) ** 2 * ~standing, st.v * ~standing])
+    return _powertrain_columns(st, idle_moving=st.aux_from_table if st.aux_from_table is not None else False)
 
 
 def _powertrain_null_columns(st: State, _):
     """The powertrain columns with the idle loss at standstill only: shifted in time, a constant
     would stay where it was, and the null would explain the idle loss as well as the term."""
+    return _powertrain_columns(st, idle_moving=False)
+
+
+def _powertrain_columns(st: State, idle_moving) -> np.ndarray:
+    """[idle, (F / 1 kN)^2 moving, v moving]; the idle column is 1 at standstill and where ``idle_moving``."""
     standing = st.v < STANDING_MPS
     force = np.where(st.v > STANDING_MPS, st.wheel_w / np.maximum(st.v, STANDING_MPS), 0.0)
-    return np.column_stack([standing.astype(float), (force / 1000.0) ** 2 * ~standing, st.v * ~standing])
+    return np.column_stack([(standing | idle_moving).astype(float), (force / 1000.0) ** 2 * ~standing, st.v * ~standing])
 
 
 def _cutoff(st: State, c_kmh):
@@ -249,6 +251,11 @@ def _aux(st: State, thresholds):
     t_heat_c, t_cool_c = thresholds
     t = np.where(np.isfinite(st.temp_c), st.temp_c, 20.0)
     return np.column_stack([np.clip(t_heat_c - t, 0.0, None), np.clip(t - t_cool_c, 0.0, None)])
+
+
+def _cr_ratio_0c(scale: float) -> float:
+    """Cr at 0 degC over Cr at 20 degC for the fitted scale of the seed 001 eq. (8) shape."""
+    return 1.0 + scale * (rolling_temperature_shape(0.0) - 1.0)
 
 
 def _watts(x) -> str:
@@ -342,9 +349,9 @@ TERMS: tuple[Term, ...] = (
         active=lambda st, _: (st.v > 0.5) & (np.abs(rolling_temperature_shape(np.nan_to_num(st.temp_c, nan=20.0)) - 1.0) > 0.05),
         # one shape for the fleet on each vehicle's own Cr (cr_at_0c / _20c: at the fleet's mean Cr)
         parameters=lambda c, th, ctx: {
-            "cr_at_0c": ctx["cr"] * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)), "cr_at_20c": ctx["cr"], "shape_scale": c["scale"],
-            "cr_ratio_0c_to_20c": 1 + c["scale"] * (rolling_temperature_shape(0.0) - 1),
-            "cr_at_0c_by_vehicle": {v: cr * (1 + c["scale"] * (rolling_temperature_shape(0.0) - 1)) for v, cr in ctx.get("cr_by_vehicle", {}).items()},
+            "cr_at_0c": ctx["cr"] * _cr_ratio_0c(c["scale"]), "cr_at_20c": ctx["cr"], "shape_scale": c["scale"],
+            "cr_ratio_0c_to_20c": _cr_ratio_0c(c["scale"]),
+            "cr_at_0c_by_vehicle": {v: cr * _cr_ratio_0c(c["scale"]) for v, cr in ctx.get("cr_by_vehicle", {}).items()},
         },
         explanation=lambda p: f"rolling resistance rises in the cold (Cr {p['cr_at_0c']:.4f} at 0 degC vs {p['cr_at_20c']:.4f} at 20 degC, seed 001 eq. (8)); the baseline kept Cr constant",
     ),
