@@ -30,6 +30,13 @@ EFFECTS = (
     "rolling_temperature", "rolling_speed", "rolling_surface", "rotational_inertia", "powertrain_loss", "wheel_slip",
     "payload_mass", "wind",
 )
+# Two effects at once (``a+b``): the issue's "two-effect fleets yield both", and the confusable pairs
+# of physics_catalogue.md / the issue, whose members the diagnosis must tell apart or say it cannot.
+PAIRS = (
+    "air_density+rolling_temperature", "payload_mass+rotational_inertia", "auxiliary_load+rolling_temperature",
+    "rolling_speed+air_density", "regen_low_speed_cutoff+regen_power_limit", "powertrain_loss+auxiliary_load",
+    "wind+regen_soc_limit", "rolling_surface+payload_mass",
+)
 SCALAR_KEYS = {
     "regen_low_speed_cutoff": "cutoff_speed_kmh", "regen_soc_limit": "soc_threshold_pct", "regen_power_limit": "max_regen_power_kw",
     "auxiliary_load": "aux_power_w_at_0c", "rotational_inertia": "mass_factor", "rolling_temperature": "cr_at_0c",
@@ -66,23 +73,36 @@ def cell(effect: str, seed: int, tmp: Path, n_vehicles: int, trips: int) -> dict
         return row
     wanted = effect.split("+")
     row["detected"] = all(w in names for w in wanted)
+    # or where not named, said to be indistinguishable from one that is (a confusable pair)
+    told = {a for f in rep["findings"] for a in f["evidence"].get("indistinguishable_from") or []}
+    row["named_or_said"] = all(w in names or w in told for w in wanted)
+    if told:
+        row["findings"] += f" (indistinguishable: {','.join(sorted(told))})"
     row["rank"] = names.index(wanted[0]) + 1 if wanted[0] in names else None
-    k = SCALAR_KEYS.get(wanted[0])
-    if k and wanted[0] in names:
-        f = rep["findings"][names.index(wanted[0])]
+    # every concealed effect's parameter (a two-effect fleet checks both)
+    errs, cis = [], []
+    for w in wanted:
+        k = SCALAR_KEYS.get(w)
+        if not (k and w in names):
+            continue
+        f = rep["findings"][names.index(w)]
         got = f["parameters"].get(k)
-        true = next(e for e in key if e["effect"] == wanted[0])["parameters"].get(TRUTH_KEYS.get(wanted[0], k))
+        true = next(e for e in key if e["effect"] == w)["parameters"].get(TRUTH_KEYS.get(w, k))
         if got is not None and true:
-            row["param_err"] = f"{got:.4g} vs {true:.4g}"
+            errs.append(f"{got:.4g} vs {true:.4g}")
             ci = f["evidence"].get("intervals_95pct", {}).get(k)
-            row["in_ci"] = None if ci is None else bool(ci[0] <= true <= ci[1])
+            if ci is not None:
+                cis.append(bool(ci[0] <= true <= ci[1]))
+    if errs:
+        row["param_err"] = "; ".join(errs)
+        row["in_ci"] = all(cis) if cis else None
     return row
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
-    ap.add_argument("--effects", nargs="+", default=list(EFFECTS))
+    ap.add_argument("--effects", nargs="+", default=[*EFFECTS, *PAIRS], help="effect ids, or a+b for two at once (default: every effect, then PAIRS)")
     ap.add_argument("--vehicles", type=int, default=4)
     ap.add_argument("--trips", type=int, default=10)
     args = ap.parse_args()
@@ -95,6 +115,10 @@ def main() -> None:
                 print(f"{r['effect']:<24} seed {r['seed']:<3} detected {str(r['detected']):<5} rank {str(r['rank']):<4} param {str(r['param_err']):<24} in 95 % CI {str(r['in_ci']):<5} MAPE {r['mape_before']:6.2f} -> {r['mape_after']:6.2f} %  findings {r['findings']}  ({r['seconds']:.1f} s)", flush=True)
     det = np.mean([bool(r["detected"]) for r in rows])
     print(f"detected {det * 100:.0f} % of {len(rows)} cells")
+    said = [r for r in rows if not r["detected"] and r.get("named_or_said")]
+    if said:
+        cells = ", ".join(f"{r['effect']} seed {r['seed']}" for r in said)
+        print(f"of the others, {len(said)} named one effect and said the other cannot be told apart from it: {cells}")
     cov = [r["in_ci"] for r in rows if r["in_ci"] is not None]
     if cov:
         print(f"true parameter inside the 95 % interval in {sum(cov)} of {len(cov)} cells with an interval")

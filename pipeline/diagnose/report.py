@@ -62,6 +62,14 @@ def markdown_summary(d) -> str:
     b, f = d.baseline, d.final
     lines.append(f"{d.n_trips} trips. Baseline on held-out trips: trip-energy MAPE {b['trip_energy_mape_pct']:.2f} %, power RMSE {b['power_rmse_w']:.0f} W (of 10 s means, as every power RMSE here; `model_summary`'s is per sample).")
     lines.append("")
+    if getattr(d, "parameter_sources", None):
+        lines.append(
+            "Vehicle parameters not from the vehicle table (set by `evpipe fit`: identified from the data, or a default where the data could not "
+            "separate them; the identified ones are re-fitted beside every candidate): "
+            + "; ".join(f"{vid}: {', '.join(items)}" for vid, items in d.parameter_sources.items())
+            + "."
+        )
+        lines.append("")
     if not d.findings and not d.near_misses:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
     elif not d.findings:
@@ -86,7 +94,8 @@ def markdown_summary(d) -> str:
             "",
             f"{x.explanation[0].upper() + x.explanation[1:]}.",
             "",
-            f"- where: {x.where}; {x.share_pct:.0f} % of the unexplained energy, most on {', '.join(x.trips[:5]) or 'all trips'}",
+            f"- where: {x.where}; "
+            + (f"most on {', '.join(x.trips[:5]) or 'all trips'}" if x.effect == "unexplained" else f"the samples where it acts hold {x.share_pct:.0f} % of the residual energy, most on {', '.join(x.trips[:5]) or 'all trips'}"),
             f"- parameters (95 % interval): {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
             f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",

@@ -59,6 +59,14 @@ FEW_TRIPS_MIN_GAIN_PCT = 1.0
 # p 2e-6 and 1e-6.
 ENERGY_CHECK_P = 1e-3
 REGEN_LIMITS = ("regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit")
+# What a per-trip finding's text says of a fleet-wide confusable candidate it left nothing to add
+ABSORBED_TEXT = {
+    ("payload_mass", "rotational_inertia"): (
+        "the share of payload common to all of a vehicle's trips is also what {alt} would give (a mass factor in acceleration "
+        "alone, the same in every trip), and the data cannot tell the two apart: beside the payloads an inertia term has nothing "
+        "left to add, so read the per-trip differences as payload and their common level as payload or inertia"
+    ),
+}
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
@@ -102,6 +110,10 @@ class Diagnosis:
     # Candidates of the last selection round that beat their null on held-out error but
     # failed the acceptance rule (too few or too inconsistent trips): what they would say.
     near_misses: list[dict] = field(default_factory=list)
+    # Vehicle parameters that are not the vehicle table's (identified from the data by `fit`, or a
+    # default where the data could not identify one): vehicle -> "name value (source)", for the
+    # Markdown, so a reader sees which baselines rest on the data rather than on the table.
+    parameter_sources: dict[str, list[str]] = field(default_factory=dict)
 
 
 def _load(db_path: Path):
@@ -302,15 +314,29 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     profile_sets: dict[str, list] = {}
 
     def profile_over(term, current, candidates, rows):
-        """(SSE of the fit with the term at each threshold in ``candidates``, in order; columns)."""
+        """(SSE of the fit with the term at each threshold in ``candidates``, in order; columns).
+
+        Per-trip groups in the model (payload, wind: one or two columns per trip) are held at their
+        fit without the term: a threshold acts in braking or in the cold, nearly apart from them,
+        and a profile refitting 80 wind columns at every grid point cost 22 of a wind fleet's 31 s.
+        """
+        b_use, y_use, fixed, n_fixed = blocks, y, list(current), 0
+        if any(gg.per_trip for gg in current):
+            coef0 = sel.fit_groups(current, rows, blocks)
+            off = sel.column_offsets(current)
+            held = [i for i, gg in enumerate(current) if gg.per_trip]
+            y_use = y - sum(current[i].X @ coef0[off[i] : off[i + 1]] for i in held)
+            b_use = replace(blocks, y=y_use)
+            fixed = [gg for gg in current if not gg.per_trip]
+            n_fixed = sum(current[i].X.shape[1] for i in held)
         sses = []
         for th in candidates:
             grp, _ = candidate_groups(term, st, th)
-            groups = [*current, grp]
-            coef = sel.fit_groups(groups, rows, blocks)
+            groups = [*fixed, grp]
+            coef = sel.fit_groups(groups, rows, b_use)
             X = np.hstack([gg.X for gg in groups])
-            sses.append(float(np.sum((y[rows] - X[rows] @ coef) ** 2 * blocks.dur[rows])))
-        return sses, X.shape[1]
+            sses.append(float(np.sum((y_use[rows] - X[rows] @ coef) ** 2 * blocks.dur[rows])))
+        return sses, X.shape[1] + n_fixed
 
     def profile_interval(grid, sses, limit):
         """The grid values whose SSE is within ``limit``, widened by one grid step either side."""
@@ -395,12 +421,52 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         return np.bincount(st.trip, weights=act.astype(float), minlength=n_trips) > 0
 
     def null_group(term, th):
-        """The term with its own covariate scrambled (terms.py ``null_kind``), a fresh draw per call."""
+        """The term with its own covariate scrambled (terms.py ``null_kind``), a fresh draw per call.
+
+        Free to be absent (lower bounds at most 0): a term whose physics sets a floor (a cutoff
+        loses at least half the recovery below it) would otherwise force its null to do harm, and
+        a harmful null is no comparison."""
         if term.per_trip:
-            return candidate_groups(term, st, th, trip_grouping=pseudo_trips())[0]
-        if term.null_field == "columns":
-            return _shifted_columns_group(term, st, th, rng, block_cols)
-        return candidate_groups(term, _scramble(st, term.null_field, term.null_kind, rng), th)[0]
+            g = candidate_groups(term, st, th, trip_grouping=pseudo_trips())[0]
+        elif term.null_field == "columns":
+            g = _shifted_columns_group(term, st, th, rng, block_cols)
+        else:
+            g = candidate_groups(term, _scramble(st, term.null_field, term.null_kind, rng), th)[0]
+        return g if (g.lo <= 0.0).all() else sel.Group(g.name, g.X, np.minimum(g.lo, 0.0), g.hi, g.per_trip)
+
+    def reprofiled(beside: list, keep: bool = False) -> list[tuple[int, object, object]]:
+        """The accepted threshold terms re-profiled beside ``beside`` (the model without them): (index in
+        ``accepted``, threshold, group) for each whose threshold moves. With ``keep`` False the profile
+        intervals stay those of the model as it is (a trial must not overwrite them)."""
+        moved = []
+        for i, item in enumerate(accepted):
+            term_a, th_a, grp_a = item[0], item[1], item[2]
+            if not term_a.grid:
+                continue
+            saved = (profiles.get(term_a.effect), profiles2.get(term_a.effect), profile_sets.get(term_a.effect))
+            others = [gg for gg in beside if gg is not grp_a]
+            th_new = best_threshold(term_a, others)
+            if not keep:
+                for store_, old in zip((profiles, profiles2, profile_sets), saved, strict=True):
+                    if old is None:
+                        store_.pop(term_a.effect, None)
+                    else:
+                        store_[term_a.effect] = old
+            if th_new != th_a:
+                moved.append((i, th_new, candidate_groups(term_a, st, th_new)[0]))
+        return moved
+
+    def with_moved(groups: list, moved) -> list:
+        """``groups`` with the accepted groups of ``moved`` (see ``reprofiled``) replaced by their re-profiled ones."""
+        swap = {id(accepted[i][2]): g_new for i, _, g_new in moved}
+        return [swap.get(id(gg), gg) for gg in groups]
+
+    def apply_moved(moved) -> None:
+        nonlocal current
+        current = with_moved(current, moved)
+        for i, th_new, g_new in moved:
+            log.info("%-24s re-profiled beside the other findings: threshold %s -> %s", accepted[i][0].effect, accepted[i][1], th_new)
+            accepted[i] = (accepted[i][0], th_new, g_new, *accepted[i][3:])
 
     n_fitted_trips = int((fold_t >= 0).sum())
     current = list(base_groups)
@@ -430,6 +496,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     remaining = list(TERMS)
     results, eligible, n_active_trips = [], [], {}
     energy_rejected: dict[str, tuple] = {}  # effect -> (result, MAPE before, after): see ENERGY_CHECK_P
+    absorbed_alternatives: dict[str, set] = {}  # finding -> confusable candidates it left nothing to add
     def judged_against(term):
         """The held-out scheme a candidate is judged on, and the current model's score on it."""
         scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
@@ -453,6 +520,34 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             results.append((term, th, grp, after, gain, gain_null, pval))
             log.info("%-24s gain %6.2f %%  null %6.2f %%  p %.1e  threshold %s", term.effect, gain, gain_null, pval, th)
         eligible = [r for r in results if sel.accepted(r[4], r[5], r[6], per_trip=r[0].per_trip)]
+        # A candidate may look weak because an accepted threshold term took its share at a threshold
+        # chosen without it: a heater profiled beside a missing idle loss ran "on" at every
+        # temperature (heating below 24, cooling above 24.5 degC) and left the powertrain loss at
+        # p 0.013 (or just behind a rolling_speed that took its speed part). Every candidate that
+        # beats its null is judged again with the accepted thresholds re-profiled beside it, and its
+        # null beside them re-profiled the same way; where that passes the rule, it stands.
+        moved_for: dict[str, list] = {}
+        if any(item[0].grid for item in accepted):
+            for k, r in enumerate(results):
+                term, th, grp, after, gain, gain_null, pval = r
+                if gain - max(gain_null, 0.0) <= sel.MIN_MARGIN_PCT:
+                    continue
+                moved = reprofiled([*current, grp])
+                if not moved:
+                    continue
+                scheme, before = judged_against(term)
+                after2 = sel.score(with_moved([*current, grp], moved), blocks, scheme, n_trips)
+                null_g = null_group(term, th)
+                null2 = sel.gain_pct(before, sel.score(with_moved([*current, null_g], reprofiled([*current, null_g])), blocks, scheme, n_trips))
+                gain2 = sel.gain_pct(before, after2)
+                p2 = sel.p_value(before, after2, acting_trips(term, th))
+                log.info("%-24s beside re-profiled thresholds: gain %6.2f %%  null %6.2f %%  p %.1e", term.effect, gain2, null2, p2)
+                if sel.accepted(gain2, null2, p2, per_trip=term.per_trip):
+                    if r in eligible:
+                        eligible.remove(r)
+                    results[k] = (term, th, grp, after2, gain2, null2, p2)
+                    eligible.append(results[k])
+                    moved_for[term.effect] = moved
         # A candidate acting on fewer than FEW_TRIPS trips cannot reach MAX_P in a signed-rank
         # test whatever its size (3 trips: p >= 0.125). Then the null itself decides: the gain
         # must beat each of PERMUTATIONS fresh nulls by the same margin and factor (permutation
@@ -504,8 +599,27 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             break
         term, th, grp, after, gain, gain_null, pval = eligible[0]
         alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
+        apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
+        # the thresholds accepted before are re-profiled beside the new finding, so that the next
+        # round's "before" is each at its best with everything found so far
+        apply_moved(reprofiled(current, keep=True))
         sc_folds = sel.score(current, blocks, "folds", n_trips)
+        # A fleet-wide confusable candidate that beat its null in this round and has nothing left to
+        # add beside a per-trip term taken is not told apart from that term's level common to every
+        # trip, however much less it explained alone: a per-trip payload takes a fleet's rotational
+        # inertia whole (the same acceleration power in every trip; payloads 55-85 kg high on
+        # 1.3-2.4 t cars with a mass factor of 1.04 concealed beside them). (Between two fleet-wide
+        # terms, one absorbing the other is the data telling them apart: a heater leaves a
+        # rolling_temperature nothing, but not the other way round, as it runs at a standstill.)
+        for r in eligible[1:] if term.per_trip else []:
+            if r[0].per_trip or r[0].effect in alternatives or frozenset({term.effect, r[0].effect}) not in CONFUSABLE:
+                continue
+            scheme_r = "halves" if (r[0].per_trip or _scheme(current) == "halves") else "folds"
+            before_r = sel.score(current, blocks, scheme_r, n_trips)
+            if sel.gain_pct(before_r, sel.score([*current, r[2]], blocks, scheme_r, n_trips)) < sel.MIN_MARGIN_PCT:
+                alternatives.append(r[0].effect)
+                absorbed_alternatives.setdefault(term.effect, set()).add(r[0].effect)
         # (before / after are filled in rank order once the set is settled, below)
         accepted.append((term, th, grp, gain, gain_null, pval, alternatives, None, None))
         remaining = [t for t in remaining if t.effect != term.effect]
@@ -586,6 +700,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             log.info("backward pass: %s dropped: %s", item[0].effect, weakest[4])
             current = [gg for gg in current if gg is not item[2]]
             changed = dropped_any = True
+    if dropped_any:  # the thresholds at their best beside the findings that stay
+        apply_moved(reprofiled(current, keep=True))
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
     # Rank = explains most: by what the final model loses on held-out trips without the term,
     # not by the order the greedy search took them in (a rolling-surface term accepted before
@@ -749,8 +865,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             n_cap = int(np.any([np.isclose(per, b_, rtol=1e-6, atol=1e-9) for b_ in caps], axis=0).any(axis=1).sum()) if caps and per.size else 0
             if n_cap:
                 explanation += f"; on {n_cap} of {per.shape[0]} trips an estimate sits at the term's bound ({', '.join(f'{b_:g}' for b_ in sorted(set(caps)))}): the term may be standing in for something else there"
-        if alternatives:
-            explanation += f"; the data cannot tell it apart from {', '.join(alternatives)}, which explains the residual almost as well"
+        absorbed = [a for a in alternatives if a in absorbed_alternatives.get(term.effect, set())]
+        close = [a for a in alternatives if a not in absorbed]
+        if close:
+            explanation += f"; the data cannot tell it apart from {', '.join(close)}, which explains the residual almost as well"
+        if absorbed:
+            explanation += "; " + ABSORBED_TEXT.get((term.effect, absorbed[0]), "the data cannot tell it apart from {alt}: beside it, {alt} has nothing left to add").format(alt=", ".join(absorbed))
         # Accepted on the held-out power fit; say so where the trip energies do not follow.
         if after_m["trip_energy_mape_pct"] > before_m["trip_energy_mape_pct"] + 0.05:
             explanation += (
@@ -767,7 +887,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     final_metrics = metrics(sc_folds.pred)
     moving_dt = dt_s[np.isfinite(dt_s) & (dt_s > 0) & (v > 0.5)]
-    _note_mass_signature(findings, float(np.median(moving_dt)) if moving_dt.size else 1.0)
+    moving_v = v[np.isfinite(v) & (v > 0.5)]
+    _note_mass_signature(findings, float(np.median(moving_dt)) if moving_dt.size else 1.0, float(moving_v.mean()) if moving_v.size else 10.0)
 
     # unexplained: structure left that no catalogue term accounts for
     from pipeline.diagnose.unexplained import FEATURES as UFEATURES
@@ -835,8 +956,18 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     return Diagnosis(
         dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
-        near_misses=near_misses,
+        near_misses=near_misses, parameter_sources=_parameter_sources(params),
     )
+
+
+def _parameter_sources(params: pl.DataFrame) -> dict[str, list[str]]:
+    """Per vehicle, its parameters not from the vehicle table: ``name value (source)``."""
+    if params.is_empty():
+        return {}
+    out: dict[str, list[str]] = {}
+    for r in params.filter(pl.col("source") != "vehicle_table").sort("vehicle_id", "parameter").iter_rows(named=True):
+        out.setdefault(r["vehicle_id"], []).append(f"{r['parameter']} {r['value']:.4g} ({r['source']})")
+    return out
 
 
 def _trip_bounds(trip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1099,7 +1230,7 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
-def _note_mass_signature(findings: list, period_s: float = 1.0) -> None:
+def _note_mass_signature(findings: list, period_s: float = 1.0, moving_speed_mps: float = 10.0) -> None:
     """Say so where the accepted terms together look like a curb mass the vehicle table has too low.
 
     A mass above the table's raises rolling power (in proportion to v) and acceleration power
@@ -1120,12 +1251,18 @@ def _note_mass_signature(findings: list, period_s: float = 1.0) -> None:
         )
         pt.explanation += note
         inertia.explanation += note
-    elif pt is not None and pt.parameters.get("idle_w", 0.0) > 0.0 and pt.parameters.get("speed_w_per_mps", 0.0) < 2.0 and pt.parameters.get("copper_w_per_kn2", 0.0) < 25.0:
-        # a constant draw alone: the table's auxiliary_power_w 150 W low on a null fleet came back
-        # as an idle loss of 142 W with nothing else (a code review's reproduction)
+    elif (
+        pt is not None and pt.parameters.get("idle_w", 0.0) > 0.0 and pt.parameters.get("copper_w_per_kn2", 0.0) < 25.0
+        and pt.parameters.get("speed_w_per_mps", 0.0) * moving_speed_mps < 0.2 * pt.parameters["idle_w"]
+    ):
+        # a constant draw alone (its speed part under a fifth of it at the fleet's mean moving speed):
+        # the table's auxiliary_power_w 150 W low on a null fleet came back as an idle loss of 142 W with
+        # nothing else (a code review's reproduction); an outside fleet's 1.5 kW load switched on and
+        # off every few minutes as 559 W idle and 2.3 W per m/s
         pt.explanation += (
-            f"; only its idle part is non-zero, a constant {pt.parameters['idle_w']:.0f} W drawn moving and standing, which is also what an "
-            "auxiliary_power_w too low in the vehicle table would give: check the table before reading it as a powertrain loss"
+            f"; it is mostly its idle part, a constant {pt.parameters['idle_w']:.0f} W drawn moving and standing, which is also what an "
+            "auxiliary_power_w too low in the vehicle table, or an auxiliary load the log does not state, would give: check the table "
+            "and the vehicle's auxiliaries before reading it as a powertrain loss"
         )
     elif speed_only:
         pt.explanation += (
@@ -1142,14 +1279,24 @@ def _note_mass_signature(findings: list, period_s: float = 1.0) -> None:
 
 
 def _remaining_where(locations: pl.DataFrame) -> str:
-    """Where the residual left after the findings concentrates: the largest bin of each condition, by share of |residual|."""
+    """Where the residual left after the findings concentrates: per condition, the bin holding most of
+    |residual| for its share of the samples (bins with at least 5 % of them).
+
+    By share alone the most common bin wins wherever the residual is spread evenly: a 2.2 kW load
+    drawn only below 35 % SOC (an outside fleet) read "soc band 20-40 %" only as one bin among
+    the others, and the SOC band was not named at all.
+    """
     parts = []
-    for dim in ("phase", "speed_band", "temperature_band", "surface", "road_condition", "heading"):
-        d = locations.filter((pl.col("dimension") == dim) & (pl.col("bin") != "unknown")).sort("share_after_pct", descending=True)
-        if d.height >= 2:  # one bin says nothing about where
-            top = d.row(0, named=True)
-            parts.append(f"{dim.replace('_', ' ')} {top['bin']} {top['share_after_pct']:.0f} %")
-    return "left after the findings, most in: " + (", ".join(parts) if parts else "no one condition") + " (of |residual|; diagnosis_locations has every bin)"
+    for dim in ("phase", "speed_band", "soc_band", "temperature_band", "surface", "road_condition", "heading"):
+        d = locations.filter((pl.col("dimension") == dim) & (pl.col("bin") != "unknown"))
+        if d.height < 2:  # one bin says nothing about where
+            continue
+        d = d.with_columns(samples_pct=pl.col("n_samples") / pl.col("n_samples").sum() * 100.0).filter(pl.col("samples_pct") >= 5.0)
+        if d.height == 0:
+            continue
+        top = d.with_columns(ratio=pl.col("share_after_pct") / pl.col("samples_pct")).sort("ratio", descending=True).row(0, named=True)
+        parts.append(f"{dim.replace('_', ' ')} {top['bin']} {top['share_after_pct']:.0f} % on {top['samples_pct']:.0f} % of the samples")
+    return "left after the findings, most for its share of the samples in: " + ("; ".join(parts) if parts else "no one condition") + " (of |residual|; diagnosis_locations has every bin)"
 
 
 def _round(d: dict) -> dict:

@@ -286,14 +286,14 @@ def _braking_below(st, c):
 
 TERMS: tuple[Term, ...] = (
     Term(
-        "regen_low_speed_cutoff", _cutoff, ("share_lost",), ((0.0, 1.2),), "shift", "v",
+        "regen_low_speed_cutoff", _cutoff, ("share_lost",), ((0.5, 1.2),), "shift", "v",
         grid=tuple(float(x) / 2 for x in range(8, 51)), threshold_name="cutoff_speed_kmh",
         active=_braking_below,
         parameters=lambda c, th, ctx: {"cutoff_speed_kmh": th, "share_of_regen_lost": c["share_lost"]},
         explanation=lambda p: f"braking below {p['cutoff_speed_kmh']:.1f} km/h returns no energy; the baseline assumed recovery down to standstill"
         + (
             f" (only {100 * p['share_of_regen_lost']:.0f} % of the recovery predicted below it is missing: cutoff and share trade off,"
-            " a lower cutoff losing all of it fits about as well, and the cutoff's interval spans that)"
+            " and a lower cutoff losing all of it may fit about as well)"
             if p["share_of_regen_lost"] < 0.75 else ""
         ),
     ),
@@ -302,14 +302,19 @@ TERMS: tuple[Term, ...] = (
         grid=tuple(float(x) / 2 for x in range(160, 197)), threshold_name="soc_threshold_pct",
         active=lambda st, s: (~st.traction) & (np.nan_to_num(st.soc_pct, nan=-1.0) > s),
         parameters=lambda c, th, ctx: {"soc_threshold_pct": th, "share_of_regen_lost": c["share_lost"]},
-        explanation=lambda p: f"regeneration is limited above {p['soc_threshold_pct']:.0f} % SOC ({100 * p['share_of_regen_lost']:.0f} % of it lost); the baseline recovered at any charge",
+        explanation=lambda p: f"regeneration is limited above {p['soc_threshold_pct']:g} % SOC ({100 * p['share_of_regen_lost']:.0f} % of it lost); the baseline recovered at any charge",
     ),
     Term(
         "regen_power_limit", _power_cap, ("share_lost",), ((0.0, 1.2),), "shift", "columns",
         grid=tuple(float(x) for x in (*range(5, 61, 2), 65, 70, 80, 90, 100)), threshold_name="max_regen_power_kw",
         active=lambda st, cap: -st.regen_battery_w > cap * 1000.0,
         parameters=lambda c, th, ctx: {"max_regen_power_kw": th, "share_of_regen_lost": c["share_lost"]},
-        explanation=lambda p: f"regenerative braking is capped at {p['max_regen_power_kw']:.0f} kW at the battery; the baseline recovered hard braking in full",
+        explanation=lambda p: f"regenerative braking is capped at {p['max_regen_power_kw']:.0f} kW at the battery; the baseline recovered hard braking in full"
+        + (
+            f" ({100 * p['share_of_regen_lost']:.0f} % of the recovery predicted above the cap is missing: more than all of it, because the"
+            " filtered speed flattens the braking peaks the cap clips, so the baseline's predicted excess is short of the real one)"
+            if p["share_of_regen_lost"] > 1.02 else ""
+        ),
     ),
     Term(
         "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k"), ((0.0, 500.0), (0.0, 500.0)), "trip", "temp_c",

@@ -353,6 +353,39 @@ def test_powertrain_loss_alone_with_its_idle_speed_and_copper_terms(concealed):
     assert f["heldout_after"]["trip_energy_mape_pct"] < 0.2 * f["heldout_before"]["trip_energy_mape_pct"]
 
 
+def test_an_idle_loss_beside_a_heater_is_found_with_the_heater_thresholds_re_profiled(concealed):
+    """A heater profiled beside an idle loss the model does not have yet took the constant by
+    running "on" at every temperature (heating below 24, cooling above 24.5 degC); the powertrain
+    loss left beside it failed at p 0.013 and the fleet reported the heater alone, 4284 W at
+    0 degC against 3456. The accepted thresholds are now re-profiled beside each candidate."""
+    case = concealed(("powertrain_loss", "auxiliary_load"), 1)
+    assert set(case.names) == {"powertrain_loss", "auxiliary_load"}, case.names
+    heater, truth = case.finding("auxiliary_load")["parameters"], case.truth("auxiliary_load")
+    assert heater["heating_below_c"] == pytest.approx(truth["heating_setpoint_c"], abs=1.5), heater
+    assert heater["cooling_above_c"] - heater["heating_below_c"] >= 3.0, heater
+    assert heater["aux_power_w_at_0c"] == pytest.approx(truth["aux_power_w_at_0c"], rel=0.1), (heater, truth)
+    got, pt_truth = case.finding("powertrain_loss")["parameters"], case.truth("powertrain_loss")
+    assert got["speed_w_per_mps"] == pytest.approx(pt_truth["speed_loss_w_per_mps"], rel=0.3), (got, pt_truth)
+    assert got["idle_w"] == pytest.approx(pt_truth["idle_loss_w"], rel=0.5), (got, pt_truth)
+    assert case.report["final"]["trip_energy_mape_pct"] < 0.2 * case.report["baseline"]["trip_energy_mape_pct"]
+
+
+def test_payload_beside_rotational_inertia_says_their_common_level_cannot_be_told_apart(concealed):
+    """A per-trip payload takes a fleet-wide mass factor whole: both raise every trip's
+    acceleration power, and beside the payloads an inertia term adds nothing (payloads 55-85 kg
+    above the truth on 1.3-2.4 t cars with a mass factor of 1.04). The report must say that the
+    payloads' common level may be inertia, not name the payload alone as if it were sure."""
+    case = concealed(("payload_mass", "rotational_inertia"), 1)
+    assert case.names[0] == "payload_mass", case.names
+    f = case.finding("payload_mass")
+    assert "rotational_inertia" in f["evidence"]["indistinguishable_from"]
+    assert "cannot tell the two apart" in f["explanation"] and "common level as payload or inertia" in f["explanation"]
+    # the per-trip differences stay payload: estimates still follow the truth
+    est, truth = f["parameters"]["payload_kg_by_trip"], case.truth("payload_mass")["payload_kg_by_trip"]
+    keys = sorted(est)
+    assert np.corrcoef([est[k] for k in keys], [truth[k] for k in keys])[0, 1] > 0.8
+
+
 def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     """No concealed effect, but the vehicle table's curb masses 6 % low (a driver or a fixed load
     left out): the extra mass raises rolling and acceleration power alike. The terms that come
@@ -474,13 +507,19 @@ def test_report_wording_of_cutoff_trade_off_rolling_per_vehicle_and_unexplained_
     ratio = p["cr_ratio_0c_to_20c"]
     assert p["cr_at_0c"] == pytest.approx(0.0095 * ratio)
     assert p["cr_at_0c_by_vehicle"] == pytest.approx({"CAR1": 0.008 * ratio, "VAN3": 0.011 * ratio})
+    # per condition, the bin with most of |residual| for its share of the samples (at least 5 % of
+    # them): a load drawn only at low SOC sits in the 20-40 % band, though mid SOC holds more of it
     loc = pl.DataFrame({
-        "dimension": ["phase", "phase", "speed_band", "speed_band", "surface"],
-        "bin": ["cruising", "braking", "50-80 km/h", "< 12 km/h", "highway"],
-        "share_after_pct": [70.0, 30.0, 55.0, 45.0, 100.0],
+        "dimension": ["phase", "phase", "speed_band", "speed_band", "surface", "soc_band", "soc_band", "soc_band", "soc_band"],
+        "bin": ["cruising", "braking", "50-80 km/h", "< 12 km/h", "highway", "20-40 %", "40-60 %", "60-80 %", "< 20 %"],
+        "share_after_pct": [70.0, 30.0, 55.0, 45.0, 100.0, 43.0, 45.0, 10.0, 2.0],
+        "n_samples": [600, 400, 700, 300, 1000, 200, 500, 290, 10],
     })
     where = _remaining_where(loc)
-    assert "phase cruising 70 %" in where and "speed band 50-80 km/h 55 %" in where and "surface" not in where  # one bin says nothing
+    assert "phase cruising 70 % on 60 % of the samples" in where, where
+    assert "speed band < 12 km/h 45 % on 30 % of the samples" in where, where
+    assert "soc band 20-40 % 43 % on 20 % of the samples" in where, where  # not the 1 % bin below 20 %
+    assert "surface" not in where  # one bin says nothing
 
 
 def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
