@@ -1,4 +1,4 @@
-"""The diagnosis matrix: every concealed effect x seeds, detected or not, rank, parameter error, MAPE.
+"""The diagnosis matrix: every concealed effect, then the two-effect PAIRS, x seeds: detected or not, rank, parameter error, MAPE.
 
 Run: ``make bench-diagnosis`` or ``python -m benchmarks.bench_diagnosis --seeds 1 2 3``.
 Each cell simulates a fleet with the effect concealed, ingests, fits,

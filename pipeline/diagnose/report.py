@@ -65,7 +65,7 @@ def markdown_summary(d) -> str:
     if getattr(d, "parameter_sources", None):
         lines.append(
             "Vehicle parameters not from the vehicle table (set by `evpipe fit`: identified from the data, or a default where the data could not "
-            "separate them; the identified ones are re-fitted beside every candidate): "
+            "separate them; of these the diagnosis re-fits the constant aux power, Cr, CdA and both efficiencies beside every candidate, not the mass): "
             + "; ".join(f"{vid}: {', '.join(items)}" for vid, items in d.parameter_sources.items())
             + "."
         )

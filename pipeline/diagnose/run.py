@@ -62,9 +62,11 @@ REGEN_LIMITS = ("regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit"
 # What a per-trip finding's text says of a fleet-wide confusable candidate it left nothing to add
 ABSORBED_TEXT = {
     ("payload_mass", "rotational_inertia"): (
-        "the share of payload common to all of a vehicle's trips is also what {alt} would give (a mass factor in acceleration "
-        "alone, the same in every trip), and the data cannot tell the two apart: beside the payloads an inertia term has nothing "
-        "left to add, so read the per-trip differences as payload and their common level as payload or inertia"
+        "the share of payload common to all of a vehicle's trips is also what {alt} would give in acceleration (a mass factor "
+        "the same in every trip; payload differs from it only by its smaller rolling part), and this fit does not separate them: "
+        "beside the payloads an inertia term has nothing left to add, whether or not the car has one (with a mass factor of 1.04 "
+        "concealed beside payloads, they came out 55-85 kg high), so read the per-trip differences as payload and their common "
+        "level as payload or inertia"
     ),
 }
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
@@ -462,7 +464,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         return [swap.get(id(gg), gg) for gg in groups]
 
     def apply_moved(moved) -> None:
-        nonlocal current
+        nonlocal current, moved_any
+        moved_any = moved_any or bool(moved)
         current = with_moved(current, moved)
         for i, th_new, g_new in moved:
             log.info("%-24s re-profiled beside the other findings: threshold %s -> %s", accepted[i][0].effect, accepted[i][1], th_new)
@@ -470,6 +473,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     n_fitted_trips = int((fold_t >= 0).sum())
     current = list(base_groups)
+    moved_any = False  # an accepted threshold was re-profiled: its evidence is measured again at the end
     sc_folds = sel.score(current, blocks, "folds", n_trips)
     # The grade scale stays only where it earns its place on held-out trips: on clean logs the
     # slopes are hardly flattened, and a scale fitted anyway moved hilly trips by 2-6 % (an
@@ -538,7 +542,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 scheme, before = judged_against(term)
                 after2 = sel.score(with_moved([*current, grp], moved), blocks, scheme, n_trips)
                 null_g = null_group(term, th)
-                null2 = sel.gain_pct(before, sel.score(with_moved([*current, null_g], reprofiled([*current, null_g])), blocks, scheme, n_trips))
+                # (the null re-profiled beside itself may land worse than without: it is never taken below the plain null)
+                null2 = max(gain_null, sel.gain_pct(before, sel.score(with_moved([*current, null_g], reprofiled([*current, null_g])), blocks, scheme, n_trips)))
                 gain2 = sel.gain_pct(before, after2)
                 p2 = sel.p_value(before, after2, acting_trips(term, th))
                 log.info("%-24s beside re-profiled thresholds: gain %6.2f %%  null %6.2f %%  p %.1e", term.effect, gain2, null2, p2)
@@ -722,12 +727,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # settled the set: a term it dropped must not stay in the numbers of those ranked after it
     # (a finding's after is the fit with it and every finding above it; the last one's is the final).
     # When the backward pass dropped a term, the evidence of those accepted after it was measured
-    # beside it: it is measured again in rank order, each finding against the ones above it (a
+    # beside it, and when an accepted threshold was re-profiled, its own evidence was measured at the
+    # old one: it is measured again in rank order, each finding against the ones above it (a
     # few-trip term keeps its permutation p, which a signed-rank test cannot reach).
     prefix = [gg for gg in current if gg.name.startswith("base:")]
     for i, item in enumerate(accepted):
         before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
-        if dropped_any:
+        if dropped_any or moved_any:
             term, th = item[0], item[1]
             scheme = "halves" if (term.per_trip or _scheme(prefix) == "halves") else "folds"
             sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
@@ -869,8 +875,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         close = [a for a in alternatives if a not in absorbed]
         if close:
             explanation += f"; the data cannot tell it apart from {', '.join(close)}, which explains the residual almost as well"
-        if absorbed:
-            explanation += "; " + ABSORBED_TEXT.get((term.effect, absorbed[0]), "the data cannot tell it apart from {alt}: beside it, {alt} has nothing left to add").format(alt=", ".join(absorbed))
+        for alt in absorbed:
+            explanation += "; " + ABSORBED_TEXT.get((term.effect, alt), "the data cannot tell it apart from {alt}: beside it, {alt} has nothing left to add").format(alt=alt)
         # Accepted on the held-out power fit; say so where the trip energies do not follow.
         if after_m["trip_energy_mape_pct"] > before_m["trip_energy_mape_pct"] + 0.05:
             explanation += (
@@ -1289,12 +1295,12 @@ def _remaining_where(locations: pl.DataFrame) -> str:
     parts = []
     for dim in ("phase", "speed_band", "soc_band", "temperature_band", "surface", "road_condition", "heading"):
         d = locations.filter((pl.col("dimension") == dim) & (pl.col("bin") != "unknown"))
+        d = d.with_columns(samples_pct=pl.col("n_samples") / pl.col("n_samples").sum() * 100.0).filter(pl.col("samples_pct") >= 5.0)
         if d.height < 2:  # one bin says nothing about where
             continue
-        d = d.with_columns(samples_pct=pl.col("n_samples") / pl.col("n_samples").sum() * 100.0).filter(pl.col("samples_pct") >= 5.0)
-        if d.height == 0:
-            continue
         top = d.with_columns(ratio=pl.col("share_after_pct") / pl.col("samples_pct")).sort("ratio", descending=True).row(0, named=True)
+        if top["ratio"] <= 1.0:  # no bin holds more than its share
+            continue
         parts.append(f"{dim.replace('_', ' ')} {top['bin']} {top['share_after_pct']:.0f} % on {top['samples_pct']:.0f} % of the samples")
     return "left after the findings, most for its share of the samples in: " + ("; ".join(parts) if parts else "no one condition") + " (of |residual|; diagnosis_locations has every bin)"
 

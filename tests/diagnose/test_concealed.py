@@ -379,7 +379,7 @@ def test_payload_beside_rotational_inertia_says_their_common_level_cannot_be_tol
     assert case.names[0] == "payload_mass", case.names
     f = case.finding("payload_mass")
     assert "rotational_inertia" in f["evidence"]["indistinguishable_from"]
-    assert "cannot tell the two apart" in f["explanation"] and "common level as payload or inertia" in f["explanation"]
+    assert "this fit does not separate them" in f["explanation"] and "common level as payload or inertia" in f["explanation"]
     # the per-trip differences stay payload: estimates still follow the truth
     est, truth = f["parameters"]["payload_kg_by_trip"], case.truth("payload_mass")["payload_kg_by_trip"]
     keys = sorted(est)
@@ -510,16 +510,18 @@ def test_report_wording_of_cutoff_trade_off_rolling_per_vehicle_and_unexplained_
     # per condition, the bin with most of |residual| for its share of the samples (at least 5 % of
     # them): a load drawn only at low SOC sits in the 20-40 % band, though mid SOC holds more of it
     loc = pl.DataFrame({
-        "dimension": ["phase", "phase", "speed_band", "speed_band", "surface", "soc_band", "soc_band", "soc_band", "soc_band"],
-        "bin": ["cruising", "braking", "50-80 km/h", "< 12 km/h", "highway", "20-40 %", "40-60 %", "60-80 %", "< 20 %"],
-        "share_after_pct": [70.0, 30.0, 55.0, 45.0, 100.0, 43.0, 45.0, 10.0, 2.0],
-        "n_samples": [600, 400, 700, 300, 1000, 200, 500, 290, 10],
+        "dimension": ["phase", "phase", "speed_band", "speed_band", "surface", "surface", "soc_band", "soc_band", "soc_band", "soc_band", "heading", "heading"],
+        "bin": ["cruising", "braking", "50-80 km/h", "< 12 km/h", "highway", "cobblestone", "20-40 %", "40-60 %", "60-80 %", "< 20 %", "N", "S"],
+        "share_after_pct": [70.0, 30.0, 55.0, 45.0, 80.0, 20.0, 43.0, 45.0, 7.0, 5.0, 50.0, 50.0],
+        "n_samples": [600, 400, 700, 300, 970, 30, 200, 500, 290, 10, 500, 500],
     })
     where = _remaining_where(loc)
     assert "phase cruising 70 % on 60 % of the samples" in where, where
     assert "speed band < 12 km/h 45 % on 30 % of the samples" in where, where
-    assert "soc band 20-40 % 43 % on 20 % of the samples" in where, where  # not the 1 % bin below 20 %
-    assert "surface" not in where  # one bin says nothing
+    # not the bin below 20 %, which holds 5 % of the residual on 1 % of the samples: too few to say
+    assert "soc band 20-40 % 43 % on 20 % of the samples" in where, where
+    assert "surface" not in where  # one bin left with 5 % of the samples or more says nothing
+    assert "heading" not in where  # no bin holds more than its share
 
 
 def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
