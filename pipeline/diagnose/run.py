@@ -352,7 +352,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
         return (min(inside) - step_lo, max(inside) + step_hi)
 
-    def best_threshold(term, current):
+    def best_threshold(term, current, record: bool = True):
+        """The term's threshold at the smallest SSE beside ``current``; with ``record``, its profile
+        interval (and the thresholds inside it) go to ``profiles`` / ``profiles2`` / ``profile_sets``,
+        which the report states: a trial re-profiling (``reprofiled``) leaves them as they are."""
         if not term.grid:
             return None
         rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
@@ -386,6 +389,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 taken = [(t, c) for t in grid]
                 sses, k = profile_over(term, current, taken, rows)
                 best = (grid[int(np.argmin(sses))], c)
+        if not record:
+            return best
         best_sse = min(sses)
         # Profile interval: thresholds whose SSE lies within chi2(1, 95 %) of the best, with the
         # residual variance per unit weight estimated at the best. Blocks of one trip share
@@ -445,15 +450,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term_a, th_a, grp_a = item[0], item[1], item[2]
             if not term_a.grid:
                 continue
-            saved = (profiles.get(term_a.effect), profiles2.get(term_a.effect), profile_sets.get(term_a.effect))
-            others = [gg for gg in beside if gg is not grp_a]
-            th_new = best_threshold(term_a, others)
-            if not keep:
-                for store_, old in zip((profiles, profiles2, profile_sets), saved, strict=True):
-                    if old is None:
-                        store_.pop(term_a.effect, None)
-                    else:
-                        store_[term_a.effect] = old
+            th_new = best_threshold(term_a, [gg for gg in beside if gg is not grp_a], record=keep)
             if th_new != th_a:
                 moved.append((i, th_new, candidate_groups(term_a, st, th_new)[0]))
         return moved
@@ -503,7 +500,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     absorbed_alternatives: dict[str, set] = {}  # finding -> confusable candidates it left nothing to add
     def judged_against(term):
         """The held-out scheme a candidate is judged on, and the current model's score on it."""
-        scheme = "halves" if (term.per_trip or _scheme(current) == "halves") else "folds"
+        scheme = _scheme_for(term, current)
         return scheme, sc_halves if scheme == "halves" else sc_folds
 
     for _step in range(MAX_FINDINGS):
@@ -617,12 +614,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # 1.3-2.4 t cars with a mass factor of 1.04 concealed beside them). (Between two fleet-wide
         # terms, one absorbing the other is the data telling them apart: a heater leaves a
         # rolling_temperature nothing, but not the other way round, as it runs at a standstill.)
+        now = {"folds": sc_folds}  # the model as it is now, per scheme (sc_halves is the round's, from before the finding)
         for r in eligible[1:] if term.per_trip else []:
             if r[0].per_trip or r[0].effect in alternatives or frozenset({term.effect, r[0].effect}) not in CONFUSABLE:
                 continue
-            scheme_r = "halves" if (r[0].per_trip or _scheme(current) == "halves") else "folds"
-            before_r = sel.score(current, blocks, scheme_r, n_trips)
-            if sel.gain_pct(before_r, sel.score([*current, r[2]], blocks, scheme_r, n_trips)) < sel.MIN_MARGIN_PCT:
+            scheme_r = _scheme_for(r[0], current)
+            if scheme_r not in now:
+                now[scheme_r] = sel.score(current, blocks, scheme_r, n_trips)
+            if sel.gain_pct(now[scheme_r], sel.score([*current, r[2]], blocks, scheme_r, n_trips)) < sel.MIN_MARGIN_PCT:
                 alternatives.append(r[0].effect)
                 absorbed_alternatives.setdefault(term.effect, set()).add(r[0].effect)
         # (before / after are filled in rank order once the set is settled, below)
@@ -735,7 +734,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
         if dropped_any or moved_any:
             term, th = item[0], item[1]
-            scheme = "halves" if (term.per_trip or _scheme(prefix) == "halves") else "folds"
+            scheme = _scheme_for(term, prefix)
             sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
             few = n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS  # keeps its permutation null and p
             null = item[4] if few else sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
@@ -1019,6 +1018,11 @@ def _scheme(groups) -> str:
     """Held-out scheme for a model: folds by trip, or alternating halves of every trip when the
     model has per-trip unknowns (payload, wind), which no fit can know for an unseen trip."""
     return "halves" if any(g.per_trip for g in groups) else "folds"
+
+
+def _scheme_for(term, groups) -> str:
+    """The scheme a term is judged on beside ``groups``: halves for a per-trip term or a model with one."""
+    return "halves" if term.per_trip else _scheme(groups)
 
 
 
