@@ -69,6 +69,9 @@ ABSORBED_TEXT = {
         "level as payload or inertia"
     ),
 }
+# A term fitted per vehicle must explain with its fleet-wide form at least this share of what its
+# per-vehicle form adds (see the forward search)
+PER_VEHICLE_SHARED_FACTOR = 0.5
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
@@ -308,7 +311,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             grouping = btrip if trip_grouping is None else trip_grouping
             Xe, lo_e, hi_e = sel._per_trip_expand(Xb, grouping, lo, hi)
             return sel.Group(term.effect, Xe, lo_e, hi_e, per_trip=True), Xs
-        return sel.Group(term.effect, Xb, lo, hi), Xs
+        return by_vehicle_if_chosen(term, sel.Group(term.effect, Xb, lo, hi)), Xs
+
+    # Effects fitted per vehicle (Term.vehicle_specific, chosen on held-out trips in the forward search)
+    by_vehicle: set[str] = set()
+    fleet_vehicles = tuple(sorted(set(bveh.tolist())))
+
+    def by_vehicle_if_chosen(term, g):
+        return sel.expand_by_vehicle(g, bveh, fleet_vehicles) if term.effect in by_vehicle and g.vehicles is None else g
 
     profiles: dict[str, tuple[float, float]] = {}
     profiles2: dict[str, tuple[float, float]] = {}  # the second threshold's (Term.grid2)
@@ -436,10 +446,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if term.per_trip:
             g = candidate_groups(term, st, th, trip_grouping=pseudo_trips())[0]
         elif term.null_field == "columns":
-            g = _shifted_columns_group(term, st, th, rng, block_cols)
+            g = by_vehicle_if_chosen(term, _shifted_columns_group(term, st, th, rng, block_cols))
         else:
             g = candidate_groups(term, _scramble(st, term.null_field, term.null_kind, rng), th)[0]
-        return g if (g.lo <= 0.0).all() else sel.Group(g.name, g.X, np.minimum(g.lo, 0.0), g.hi, g.per_trip)
+        return g if (g.lo <= 0.0).all() else replace(g, lo=np.minimum(g.lo, 0.0))
 
     def reprofiled(beside: list, keep: bool = False) -> list[tuple[int, object, object]]:
         """The accepted threshold terms re-profiled beside ``beside`` (the model without them): (index in
@@ -469,6 +479,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             accepted[i] = (accepted[i][0], th_new, g_new, *accepted[i][3:])
 
     n_fitted_trips = int((fold_t >= 0).sum())
+    # vehicles with enough fitted trips for a coefficient of their own to be judged on held-out ones
+    n_vehicles_fitted = sum(
+        1 for vid in fleet_vehicles if len({t for t in range(n_trips) if fold_t[t] >= 0 and trip_keys[t].split("/")[0] == vid}) >= 3
+    )
     current = list(base_groups)
     moved_any = False  # an accepted threshold was re-profiled: its evidence is measured again at the end
     sc_folds = sel.score(current, blocks, "folds", n_trips)
@@ -508,10 +522,35 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         energy_rejected.clear()  # only the last round's rejections stand: earlier ones were judged beside a model since changed
         sc_halves = sel.score(current, blocks, "halves", n_trips)
         for term in remaining:
+            by_vehicle.discard(term.effect)
             th = best_threshold(term, current)
             grp, _ = candidate_groups(term, st, th)
             scheme, before = judged_against(term)
             after = sel.score([*current, grp], blocks, scheme, n_trips)
+            if term.vehicle_specific and n_vehicles_fitted >= 2:
+                # The same term fitted per vehicle, kept where it predicts held-out trips better than
+                # one fleet-wide term, consistently over the trips (signed-rank p): an outside fleet's
+                # midibus drew 3.2 times the cars' heater power and 2-4 times their powertrain losses,
+                # which no fleet-wide term fits, and a fleet-wide heater at the 24 degC end of its grid
+                # took their place.
+                by_vehicle.add(term.effect)
+                th_v = best_threshold(term, current, record=False)
+                grp_v, _ = candidate_groups(term, st, th_v)
+                after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
+                gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term, th_v))
+                gain_fleet = sel.gain_pct(before, after)
+                log.info("%-24s per vehicle: held-out gain over one fleet-wide term %.2f %%  p %.1e (fleet-wide term alone %.2f %%)", term.effect, gain_v, p_v, gain_fleet)
+                # Hardware that differs by vehicle still has what the vehicles share: a term whose
+                # fleet-wide form explains less than half of what its vehicle-to-vehicle spread adds
+                # stands in for some other per-vehicle error (an outside fleet's regen caps of 21 to
+                # 86 kW: a per-vehicle copper loss with no fleet-wide part, 0.1 % against 2.8 %, took
+                # the place of the rotational inertia that was there).
+                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain_fleet >= PER_VEHICLE_SHARED_FACTOR * gain_v:
+                    if term.grid:
+                        best_threshold(term, current)  # its profile interval, as the report states it
+                    th, grp, after = th_v, grp_v, after_v
+                else:
+                    by_vehicle.discard(term.effect)
             gain = sel.gain_pct(before, after)
             gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
             # significance over the trips where the term acts at all
@@ -755,6 +794,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     fitted_trip = np.bincount(btrip[rows], minlength=n_trips) > 0 if rows.size else np.zeros(n_trips, bool)
     term_of = {id(item[2]): item[0] for item in accepted}
     for i, gg in enumerate(current):
+        if gg.vehicles is not None and rows.size:
+            # a vehicle with no battery trip has no coefficient of its own: the fleet's pooled one
+            nv = len(gg.vehicles)
+            c = coef_pred[offsets[i] : offsets[i + 1]].reshape(nv, -1)
+            pooled, _ = sel.pooled_coefficients(gg, coef_pred[offsets[i] : offsets[i + 1]], rows, blocks)
+            empty = _empty_columns(gg.X, rows).reshape(nv, -1)
+            coef_pred[offsets[i] : offsets[i + 1]] = np.where(empty, pooled[None, :], c).ravel()
         if not gg.per_trip:
             continue
         trips_in = np.unique(btrip)
@@ -789,28 +835,31 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
     for rank, (term, th, grp, gain, gain_null, pval, alternatives, before_m, after_m) in enumerate(accepted, start=1):
-        c = coef_of[id(grp)]
+        c = c_group = coef_of[id(grp)]  # c: the term's k coefficients (a per-vehicle group's pooled); c_group: the group's own
         intervals = {}
         if term.per_trip:
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
             if term.effect == "payload_mass" and rows.size:  # (not the wind: see _per_trip_intervals)
                 intervals = _per_trip_intervals(term, c, _per_trip_variances(grp, rows, y[rows] - X_all[rows] @ coef_all, blocks), trip_keys)
         else:
+            c, ci_group = sel.pooled_coefficients(grp, c_group, rows, blocks, coef_ci.get(id(grp)))
             names = dict(zip(term.names, c.tolist(), strict=True))
             params_ = term.parameters(names, th, ctx)
             # a column with no fitted data (no battery trip warmer than the cooling onset, say)
             # leaves its coefficient at 0 by default, not by measurement: its parameters are null
-            unsupported = _empty_columns(grp.X, rows)
+            unsupported = _pooled_empty(grp, rows)
             unknown = _unidentified_parameters(term, th, [n for n, u in zip(term.names, unsupported, strict=True) if u])
             if term.effect == "auxiliary_load":
                 params_ |= _constant_aux(current, [coef_of[id(gg)] for gg in current], aux_col)
+            if grp.vehicles is not None:
+                params_ |= _by_vehicle_parameters(term, c_group, grp, th, ctx, rows)
             for name_p in unknown:
                 params_[name_p] = None
             onset_unknown = _unidentified_thresholds(term, unknown)
             for name_p in onset_unknown:
                 params_[name_p] = None
             intervals = {}
-            ci = coef_ci.get(id(grp))
+            ci = ci_group
             if ci is not None:
                 ci = np.where(unsupported[:, None], c[:, None], ci)  # a null parameter has no interval to give
                 ci = _clip_to_bounds(term, ci)
@@ -846,7 +895,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         active_s = term.active(st, th) if term.active else np.ones(st.v.size, bool)
         active_b = np.bincount(of_sample, weights=active_s.astype(float) * dt_s, minlength=nb) > 0
         share = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur * active_b) / total_abs * 100.0) if total_abs > 0 else 0.0
-        contrib = grp.X @ c
+        contrib = grp.X @ c_group
         trip_contrib = np.bincount(btrip, weights=np.abs(np.nan_to_num(contrib)) * blocks.dur, minlength=n_trips)
         top = [trip_keys[i] for i in np.argsort(-trip_contrib)[: min(10, int((trip_contrib > 0.05 * trip_contrib.max()).sum()) if trip_contrib.max() > 0 else 0)]]
         explanation = term.explanation(params_) if not term.per_trip else term.explanation({})
@@ -862,6 +911,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 explanation += f"; {edge}"
             if wide := _wide_threshold_note(term, profiles.get(term.effect)):
                 explanation += f"; {wide}"
+            if grp.vehicles is not None:
+                explanation += "; " + _by_vehicle_note(term, params_)
         else:
             # the same for a per-trip unknown, counted over the trips it was fitted on
             k = len(term.names)
@@ -1071,7 +1122,7 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
         params_ = {}
         if not term.per_trip and rows.size:
             coef_all = sel.fit_groups([*current, grp], rows, blocks)
-            coef = coef_all[-grp.X.shape[1] :]
+            coef, _ = sel.pooled_coefficients(grp, coef_all[-grp.X.shape[1] :], rows, blocks)
             params_ = term.parameters(dict(zip(term.names, coef.tolist(), strict=True)), th, ctx)
             if term.effect == "auxiliary_load":
                 offsets = sel.column_offsets(current)
@@ -1217,13 +1268,51 @@ def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_grou
         return None
     offsets = sel.column_offsets(groups)
     c, s_ = coef[offsets[i] : offsets[i + 1]], se[offsets[i] : offsets[i + 1]]
-    empty = _empty_columns(groups[i].X, rows)
-    if unsupported is not None and (empty & ~unsupported).any():
+    s_ = np.where(_empty_columns(groups[i].X, rows), 0.0, s_)  # a column with no data: its parameters are null
+    c, ci = sel.pooled_coefficients(groups[i], c, rows, blocks, np.column_stack([c - 1.96 * s_, c + 1.96 * s_]))
+    if unsupported is not None and (_pooled_empty(groups[i], rows) & ~unsupported).any():
         return None
-    s_ = np.where(empty, 0.0, s_)  # a column with no data: its parameters are null
-    if not np.isfinite(s_).all():
+    if not np.isfinite(ci).all():
         return None
-    return c, np.column_stack([c - 1.96 * s_, c + 1.96 * s_])
+    return c, ci
+
+
+def _pooled_empty(grp, rows: np.ndarray) -> np.ndarray:
+    """Per coefficient of the term (k): no fitted data in its column, or in any vehicle's of a per-vehicle group."""
+    empty = _empty_columns(grp.X, rows)
+    return empty if grp.vehicles is None else empty.reshape(len(grp.vehicles), -1).all(axis=0)
+
+
+def _by_vehicle_parameters(term, c_group: np.ndarray, grp, th, ctx: dict, rows: np.ndarray) -> dict:
+    """``<parameter>_by_vehicle`` for each scalar parameter of a term fitted per vehicle.
+
+    A vehicle's parameter is left out where a coefficient it rests on has no fitted data
+    for that vehicle (its value would be the solver's default, not a measurement)."""
+    nv = len(grp.vehicles)
+    per = c_group.reshape(nv, -1)
+    empty = _empty_columns(grp.X, rows).reshape(nv, -1)
+    skip = {term.threshold_name, term.threshold2_name}
+    out: dict[str, dict] = {}
+    for iv, vid in enumerate(grp.vehicles):
+        if empty[iv].all():
+            continue
+        p = term.parameters(dict(zip(term.names, per[iv].tolist(), strict=True)), th, ctx)
+        unknown = set(_unidentified_parameters(term, th, [n for n, e in zip(term.names, empty[iv], strict=True) if e]))
+        for name_p, val in p.items():
+            if isinstance(val, float | int) and not isinstance(val, bool) and name_p not in skip and not name_p.startswith("constant_") and name_p not in unknown:
+                out.setdefault(f"{name_p}_by_vehicle", {})[vid] = float(val)
+    return out
+
+
+def _by_vehicle_note(term, params_: dict) -> str:
+    """What the report says of a term fitted per vehicle: that it was, and its first parameter vehicle by vehicle."""
+    key = next((k for k in params_ if k.endswith("_by_vehicle") and not k.startswith("constant_")), None)
+    per = params_.get(key) or {}
+    shown = ", ".join(f"{vid} {val:.4g}" for vid, val in sorted(per.items()))
+    return (
+        "fitted per vehicle, as one fleet-wide term predicted the held-out trips worse (the vehicles' own hardware differs); "
+        "the fleet figures are the vehicles' weighted by their fitted time" + (f"; {key.removesuffix('_by_vehicle')}: {shown}" if shown else "")
+    )
 
 
 def _constant_aux(groups, coefs, aux_col: dict) -> dict:

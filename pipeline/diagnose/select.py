@@ -64,6 +64,9 @@ class Group:
     lo: np.ndarray
     hi: np.ndarray
     per_trip: bool = False
+    # Fitted per vehicle: the term's k columns repeated for each of these vehicles, zero outside
+    # its blocks, coefficients vehicle by vehicle (``expand_by_vehicle``); None: one fleet-wide set.
+    vehicles: tuple[str, ...] | None = None
 
 
 def _per_trip_expand(X: np.ndarray, trip: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,6 +78,36 @@ def _per_trip_expand(X: np.ndarray, trip: np.ndarray, lo, hi) -> tuple[np.ndarra
         los.append(lo)
         his.append(hi)
     return np.hstack(cols), np.concatenate(los), np.concatenate(his)
+
+
+def expand_by_vehicle(g: Group, vehicle: np.ndarray, vehicles: tuple[str, ...]) -> Group:
+    """``g`` with its columns fitted separately per vehicle (``vehicle``: per block)."""
+    X = np.hstack([g.X * (vehicle == vid)[:, None] for vid in vehicles])
+    return Group(g.name, X, np.tile(g.lo, len(vehicles)), np.tile(g.hi, len(vehicles)), g.per_trip, tuple(vehicles))
+
+
+def pooled_coefficients(g: Group, c: np.ndarray, rows: np.ndarray, b: Blocks, ci: np.ndarray | None = None):
+    """(k coefficients, k x 2 interval or None) of a per-vehicle group as one fleet figure.
+
+    Each vehicle's coefficient weighted by the fitted time its column has data in (a
+    vehicle never driven in the cold adds nothing to a heating slope), the interval from
+    the vehicles' standard errors as if independent. A fleet-wide group is returned as it is.
+    """
+    if g.vehicles is None:
+        return c, ci
+    nv = len(g.vehicles)
+    k = c.size // nv
+    has = (g.X[rows] != 0) * b.dur[rows][:, None]
+    w = has.sum(axis=0).reshape(nv, k)
+    tot = w.sum(axis=0)
+    share = w / np.where(tot > 0, tot, 1.0)
+    cp = (share * c.reshape(nv, k)).sum(axis=0)
+    if ci is None:
+        return cp, None
+    se = (ci[:, 1] - ci[:, 0]).reshape(nv, k) / (2 * 1.96)
+    var = np.where(share > 0, np.nan_to_num(se, nan=np.inf) ** 2, 0.0)  # a vehicle with no interval leaves the fleet none
+    sp = np.sqrt((share**2 * var).sum(axis=0))
+    return cp, np.column_stack([cp - 1.96 * sp, cp + 1.96 * sp])
 
 
 def column_offsets(groups: list[Group]) -> np.ndarray:

@@ -131,6 +131,9 @@ class Term:
     # The columns the "shift" null scrambles, where they must differ from the term's own: a
     # constant column is the same however it is shifted, so its null would take its gain too.
     null_columns: Callable[[State, float | None], np.ndarray] | None = None
+    # A property of each vehicle's own hardware (a bus's heater and motor are not a car's): the
+    # selection also tries it fitted per vehicle, and keeps that where it predicts held-out trips better.
+    vehicle_specific: bool = False
 
 
 def _col(x):
@@ -331,6 +334,7 @@ TERMS: tuple[Term, ...] = (
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
             "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),
         },
+        vehicle_specific=True,
         explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({_watts(p['aux_power_w_at_0c'])} at 0 degC, {_watts(p['aux_power_w_at_20c'])} at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
     ),
     Term(
@@ -386,6 +390,7 @@ TERMS: tuple[Term, ...] = (
         active=lambda st, _: np.ones(st.v.size, bool),
         null_columns=_powertrain_null_columns,
         parameters=lambda c, th, ctx: dict(c),
+        vehicle_specific=True,
         explanation=lambda p: f"powertrain losses depend on torque and speed, with an idle loss of {max(p['idle_w'], 0.0):.0f} W (seed 001 eqs. (14)-(16)); the baseline had one constant efficiency",
     ),
     Term(

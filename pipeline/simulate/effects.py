@@ -636,6 +636,9 @@ class PowertrainLoss(ConcealedEffect):
     idle_w: float
     speed_w_per_mps: float
     torque_w_per_nm2: float
+    # (vehicle_id, factor) pairs: a vehicle's losses are its factor times the above (a bus's
+    # motor is not a car's); vehicles not named have factor 1. The registry draws none.
+    scale_by_vehicle: tuple[tuple[str, float], ...] = ()
 
     def battery_terms_w(self, vehicle, samples, wheel_power_w, battery_power_w):
         v = samples.speed_mps
@@ -645,13 +648,14 @@ class PowertrainLoss(ConcealedEffect):
         loss = powertrain_extra_loss_w(
             v, torque, self.idle_w, self.speed_w_per_mps, self.torque_w_per_nm2
         )
-        return {"loss": loss}
+        return {"loss": dict(self.scale_by_vehicle).get(vehicle.vehicle_id, 1.0) * loss}
 
     def parameters(self, trips):
         return {
             "idle_loss_w": self.idle_w,
             "speed_loss_w_per_mps": self.speed_w_per_mps,
             "torque_loss_w_per_nm2": self.torque_w_per_nm2,
+            "scale_by_vehicle": dict(self.scale_by_vehicle),
             "formula": "P_loss = k0 + k1 v + k2 T_wheel^2, T_wheel = (P_wheel / v) r_wheel "
             "(0 at standstill), traction and regen alike, on top of eta_drive / eta_regen",
         }
@@ -750,6 +754,9 @@ class AuxiliaryLoad(ConcealedEffect):
     trip_seed: int
     trip_spread_sd: float = 0.15
     hides_columns: tuple[str, ...] = ("aux_power_w",)
+    # (vehicle_id, factor) pairs: a vehicle's curve is its factor times the above (a bus heats
+    # a larger cabin); vehicles not named have factor 1. The registry draws none.
+    scale_by_vehicle: tuple[tuple[str, float], ...] = ()
 
     def trip_scale(self, trip_key: str) -> float:
         """Multiplier of the curve for one trip (lognormal, median 1)."""
@@ -767,7 +774,8 @@ class AuxiliaryLoad(ConcealedEffect):
         )
 
     def battery_terms_w(self, vehicle, samples, wheel_power_w, battery_power_w):
-        return {"hvac": self.trip_scale(samples.trip_key) * self.curve_w(samples.ambient_temp_c)}
+        scale = self.trip_scale(samples.trip_key) * dict(self.scale_by_vehicle).get(vehicle.vehicle_id, 1.0)
+        return {"hvac": scale * self.curve_w(samples.ambient_temp_c)}
 
     def parameters(self, trips):
         return {
@@ -779,6 +787,7 @@ class AuxiliaryLoad(ConcealedEffect):
             "cooling_w_per_k": self.cooling_w_per_k,
             "cooling_threshold_c": self.cooling_threshold_c,
             "trip_spread_sd": self.trip_spread_sd,
+            "scale_by_vehicle": dict(self.scale_by_vehicle),
             "trip_scale_by_trip": {s.trip_key: self.trip_scale(s.trip_key) for _, s in trips},
             "formula": "P_hvac = scale_trip (a_heat max(0, T_set - T) + a_cool max(0, T - T_cool)),"
             " T = true ambient degC; on top of the vehicle's constant auxiliary_power_w",

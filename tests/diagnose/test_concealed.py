@@ -574,3 +574,56 @@ def test_marginal_evidence_must_not_cost_trip_energy(concealed, monkeypatch, ene
         assert not [f for f in worse if f.p_value >= 1e-3], [(f.effect, f.p_value, f.before, f.after) for f in worse]
         missed = {m["effect"]: m for m in d.near_misses}
         assert "regen_power_limit" in missed and "would make the held-out trip energies worse" in missed["regen_power_limit"]["why_not"], d.near_misses
+
+
+def _scaled_by_vehicle(effect: str, seed: int, scales: dict[str, float]):
+    """An effect drawn as the registry draws it, with some vehicles' share scaled (a bus's heater or motor is not a car's)."""
+    import dataclasses
+
+    from pipeline.simulate.effects import make_effect
+
+    return dataclasses.replace(make_effect(effect, np.random.default_rng(seed)), scale_by_vehicle=tuple(scales.items()))
+
+
+def test_a_heater_three_times_larger_on_one_vehicle_is_fitted_per_vehicle(concealed):
+    """An outside fleet's midibus drew 3.2 times the cars' heater power. One fleet-wide heater
+    cannot fit both: here it came out 263 W/K for every vehicle (truth 151, and 454 on EV01), and
+    the trips never fitted stayed at 21 % MAPE (baseline 26 %). Fitted per vehicle, as chosen on
+    held-out trips, each vehicle's slope is its own and those trips come to about 4 %."""
+    heater = _scaled_by_vehicle("auxiliary_load", 1, {"EV01": 3.0})
+    case = concealed((), 1, effects=(heater,))
+    assert case.names[:1] == ["auxiliary_load"], case.names
+    f = case.finding("auxiliary_load")
+    slope = f["parameters"]["heating_w_per_k_by_vehicle"]
+    assert slope["EV01"] == pytest.approx(3.0 * heater.heating_w_per_k, rel=0.15), slope
+    for vid in ("EV02", "EV03", "EV04"):
+        assert slope[vid] == pytest.approx(heater.heating_w_per_k, rel=0.15), slope
+    assert f["parameters"]["heating_below_c"] == pytest.approx(heater.heating_setpoint_c, abs=1.5)
+    assert "fitted per vehicle" in f["explanation"]
+    before, after = _mape_no_battery(case, "baseline"), _mape_no_battery(case, "diagnosed")
+    assert after <= 0.25 * before and after < 6.0, (before, after)
+    assert "fitted per vehicle" in markdown_summary(case.diagnosis)
+
+
+def test_a_heater_the_same_on_every_vehicle_stays_one_fleet_wide_term(concealed):
+    """The control: with one heating curve for the fleet, the per-vehicle fit does not predict
+    held-out trips better, and the finding stays a single fleet-wide term."""
+    f = concealed(("auxiliary_load",), 1).finding("auxiliary_load")
+    assert not any(k.endswith("_by_vehicle") and not k.startswith("constant_") for k in f["parameters"]), f["parameters"]
+    assert "fitted per vehicle" not in f["explanation"]
+
+
+def test_powertrain_losses_that_differ_by_vehicle_are_fitted_per_vehicle(concealed):
+    """Losses three times the fleet's on EV01 and half on EV03: one fleet-wide term left the
+    trips never fitted at 4.9 % MAPE (baseline 9.0 %); per vehicle they come to about 0.6 %, with
+    EV01's losses the largest. (Idle and speed parts trade off on a vehicle's few trips, so the
+    check is each vehicle's loss at 10 m/s cruising and standing together.)"""
+    loss = _scaled_by_vehicle("powertrain_loss", 2, {"EV01": 3.0, "EV03": 0.5})
+    case = concealed((), 2, effects=(loss,))
+    assert case.names[:1] == ["powertrain_loss"], case.names
+    p = case.finding("powertrain_loss")["parameters"]
+    at_10 = {vid: p["idle_w_by_vehicle"][vid] + 10.0 * p["speed_w_per_mps_by_vehicle"][vid] for vid in p["idle_w_by_vehicle"]}
+    assert max(at_10, key=at_10.get) == "EV01", at_10
+    assert at_10["EV01"] == pytest.approx(3.0 * (loss.idle_w + 10.0 * loss.speed_w_per_mps), rel=0.25), at_10
+    before, after = _mape_no_battery(case, "baseline"), _mape_no_battery(case, "diagnosed")
+    assert after <= 0.25 * before and after < 2.0, (before, after)
