@@ -29,7 +29,7 @@ import polars as pl
 
 from pipeline.derive.soc import dequantised_soc_by_trip
 from pipeline.diagnose import select as sel
-from pipeline.diagnose.terms import CONFUSABLE, TERMS, State
+from pipeline.diagnose.terms import CONFUSABLE, TERMS, ByVehicle, State, with_vehicle_thresholds
 from pipeline.models.baseline import PARAMETER_NAMES, VehicleParameters, baseline_wheel_power_w
 from pipeline.models.powertrain import battery_power_from_wheel_w
 from pipeline.store import db as store
@@ -216,7 +216,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         v=v, a=a, grade_pct=g, temp_c=num("ambient_temp_c"), soc_pct=dequantised_soc_by_trip(num("elapsed_s"), num("soc_pct"), trip_s), heading_deg=num("heading_deg"),
         surface=samples["road_surface"].fill_null("").to_numpy().astype(str), condition=samples["road_condition"].fill_null("").to_numpy().astype(str),
         mass_kg=pv["mass_kg"], cr=pv["rolling_coefficient"], cda_m2=pv["drag_area_m2"], eta_drive=pv["drivetrain_efficiency"], eta_regen=pv["regen_efficiency"],
-        wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"),
+        wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"), vehicle=veh,
         aux_from_table=np.isin(veh, params.filter((pl.col("parameter") == "auxiliary_power_w") & (pl.col("source") == "vehicle_table"))["vehicle_id"].to_numpy()),
     )
     ctx = _context(vp, st)
@@ -369,6 +369,21 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not term.grid:
             return None
         rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
+        if term.fleet_term is not None:
+            # one threshold per vehicle: from the fleet-wide best, each vehicle's profiled in turn with
+            # the others held, until a pass moves none (their columns share no block, but they share
+            # the term's coefficient: from a fleet-wide 7 kW cap, one pass left the first vehicle there)
+            start = best_threshold(term.fleet_term, current, record=False)
+            th = ByVehicle(tuple((vid, start) for vid in fleet_vehicles))
+            fitted_vehicles = [vid for vid in fleet_vehicles if vid in set(bveh[rows].tolist())]
+            for _pass in range(4):
+                before_pass = th
+                for vid in fitted_vehicles:
+                    candidates = [th.replaced(vid, t) for t in term.grid]
+                    th = candidates[int(np.argmin(profile_over(term, current, candidates, rows)[0]))]
+                if th == before_pass:
+                    break
+            return th
         if not term.grid2:
             grid = list(term.grid)
             sses, k = profile_over(term, current, grid, rows)
@@ -553,6 +568,23 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                     by_vehicle.discard(term.effect)
             gain = sel.gain_pct(before, after)
             gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
+            if term.vehicle_thresholds and n_vehicles_fitted >= 2 and gain - max(gain_null, 0.0) > sel.MIN_MARGIN_PCT:
+                # One threshold per vehicle, kept by the rule of the per-vehicle coefficients above: an
+                # outside fleet's regen caps were 21 kW on the city car and 86 on the midibus, which one
+                # fleet-wide cap (53 kW) fits on neither. Tried only where the fleet-wide threshold
+                # beats its null: a limit nobody has is not made one per vehicle.
+                term_v = with_vehicle_thresholds(term)
+                th_v = best_threshold(term_v, current)
+                grp_v, _ = candidate_groups(term_v, st, th_v)
+                after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
+                gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term_v, th_v))
+                log.info("%-24s threshold per vehicle (%s): held-out gain over one fleet-wide threshold %.2f %%  p %.1e (fleet-wide alone %.2f %%)", term.effect, th_v, gain_v, p_v, gain)
+                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain >= PER_VEHICLE_SHARED_FACTOR * gain_v:
+                    profiles.pop(term.effect, None)  # (the fleet-wide threshold's interval: per vehicle there is none)
+                    profile_sets.pop(term.effect, None)
+                    term, th, grp, after = term_v, th_v, grp_v, after_v
+                    gain = sel.gain_pct(before, after)
+                    gain_null = sel.gain_pct(before, sel.score([*current, null_group(term, th)], blocks, scheme, n_trips))
             # significance over the trips where the term acts at all
             active_trips = acting_trips(term, th)
             pval = sel.p_value(before, after, active_trips)
@@ -626,6 +658,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # (matrix, seed 2).
         p_best = min(r[6] for r in eligible)
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
+        # A cabin heated up to the warmest onset searched is no heater: HVAC at 22-24 degC ambient is
+        # small, and a heating "load" that grows linearly all the way up there is a constant or a cold
+        # loss standing in (an outside fleet's per-vehicle idle losses and cold rolling resistance: a
+        # heater at 24 degC took them in the first round, and a rolling_speed the rest). Such a heater
+        # goes behind every other eligible candidate: it is judged again in the next round, beside them.
+        pinned = [r for r in eligible if r[0].effect == "auxiliary_load" and isinstance(r[1], tuple) and r[1][0] >= r[0].grid[-1]]
+        if pinned and len(eligible) > len(pinned):
+            log.info("auxiliary_load heating onset at the top of its grid (%s): taken after the other candidates", pinned[0][1])
+            eligible = [r for r in eligible if r not in pinned] + pinned
         # Marginal evidence must not cost trip energy (see ENERGY_CHECK_P).
         for r in list(eligible):
             if r[6] < ENERGY_CHECK_P:
@@ -1162,6 +1203,9 @@ def _grid_edge_note(term, th, skip: tuple[str, ...] | list[str] = ()) -> str:
     """
     if not term.grid or th is None:
         return ""
+    if isinstance(th, ByVehicle):
+        at = [f"{vid} {t:g}" for vid, t in th.values if t in (term.grid[0], term.grid[-1])]
+        return f"{term.threshold_name} at an end of the values searched ({term.grid[0]:g} to {term.grid[-1]:g}) for {', '.join(at)}: a bound of the search, not an estimate" if at else ""
     notes = []
     first = th[0] if isinstance(th, tuple) else th
     grid2 = tuple(c for c in term.grid2 if c > first) if isinstance(th, tuple) else ()
@@ -1413,6 +1457,11 @@ def _round(d: dict) -> dict:
 
 
 def _where(term, th) -> str:
+    if isinstance(th, ByVehicle):
+        return {
+            "regen_low_speed_cutoff": f"braking samples below each vehicle's cutoff speed ({th} km/h)",
+            "regen_power_limit": f"braking samples asking more regeneration than each vehicle's cap ({th} kW)",
+        }.get(term.effect, "")
     return {
         "regen_low_speed_cutoff": f"braking samples with speed < {th} km/h",
         "regen_soc_limit": f"braking samples with SOC > {th} %",

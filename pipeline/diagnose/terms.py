@@ -18,7 +18,7 @@ same shape and sign as the real one but no physical alignment.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -73,6 +73,7 @@ class State:
     trip: np.ndarray  # trip code per sample, samples in trip order
     altitude_m: np.ndarray | None = None  # smoothed altitude above sea level, NaN where unknown
     aux_from_table: np.ndarray | None = None  # per sample: the vehicle's constant aux power is the table's, not identified
+    vehicle: np.ndarray | None = None  # per sample: vehicle_id
 
     @property
     def traction(self) -> np.ndarray:
@@ -134,10 +135,56 @@ class Term:
     # A property of each vehicle's own hardware (a bus's heater and motor are not a car's): the
     # selection also tries it fitted per vehicle, and keeps that where it predicts held-out trips better.
     vehicle_specific: bool = False
+    # The threshold is a property of each vehicle's hardware (an inverter's regen cap, a motor's
+    # cutoff speed): the selection also tries one threshold per vehicle (``with_vehicle_thresholds``).
+    vehicle_thresholds: bool = False
+    # Set on the per-vehicle-threshold form of a term: the fleet-wide term it was made from.
+    fleet_term: Term | None = None
 
 
 def _col(x):
     return np.asarray(x, float)[:, None]
+
+
+@dataclass(frozen=True)
+class ByVehicle:
+    """A threshold per vehicle: ((vehicle_id, value), ...) in the fleet's vehicle order."""
+
+    values: tuple[tuple[str, float], ...]
+
+    def replaced(self, vehicle_id: str, value: float) -> ByVehicle:
+        return ByVehicle(tuple((v, value if v == vehicle_id else t) for v, t in self.values))
+
+    def __str__(self) -> str:
+        return ", ".join(f"{v} {t:g}" for v, t in self.values)
+
+
+def with_vehicle_thresholds(term: Term) -> Term:
+    """The term with one threshold per vehicle (a ``ByVehicle``) and one set of coefficients.
+
+    Its columns are the fleet term's, each vehicle's samples at that vehicle's threshold; its
+    parameters are the fleet term's at the median threshold, with ``<threshold>_by_vehicle``.
+    """
+
+    def columns(st: State, th: ByVehicle) -> np.ndarray:
+        return sum(term.columns(st, t) * (st.vehicle == v)[:, None] for v, t in th.values)
+
+    def active(st: State, th: ByVehicle) -> np.ndarray:
+        return np.logical_or.reduce([term.active(st, t) & (st.vehicle == v) for v, t in th.values])
+
+    def parameters(c: dict, th: ByVehicle, ctx: dict) -> dict:
+        median = float(np.median([t for _, t in th.values]))
+        return term.parameters(c, median, ctx) | {f"{term.threshold_name}_by_vehicle": dict(th.values)}
+
+    def explanation(p: dict) -> str:
+        per = ", ".join(f"{v} {t:g}" for v, t in p[f"{term.threshold_name}_by_vehicle"].items())
+        return term.explanation(p) + f"; the threshold is each vehicle's own ({per}; {term.threshold_name} is their median)"
+
+    null_columns = None if term.null_columns is None else (lambda st, th: sum(term.null_columns(st, t) * (st.vehicle == v)[:, None] for v, t in th.values))
+    return replace(
+        term, columns=columns, active=active, parameters=parameters, explanation=explanation, null_columns=null_columns,
+        vehicle_thresholds=False, fleet_term=term,
+    )
 
 
 def air_density_kg_m3(temp_c, altitude_m):
@@ -291,7 +338,7 @@ TERMS: tuple[Term, ...] = (
     Term(
         "regen_low_speed_cutoff", _cutoff, ("share_lost",), ((0.5, 1.2),), "shift", "v",
         grid=tuple(float(x) / 2 for x in range(8, 51)), threshold_name="cutoff_speed_kmh",
-        active=_braking_below,
+        active=_braking_below, vehicle_thresholds=True,
         parameters=lambda c, th, ctx: {"cutoff_speed_kmh": th, "share_of_regen_lost": c["share_lost"]},
         explanation=lambda p: f"braking below {p['cutoff_speed_kmh']:.1f} km/h returns no energy; the baseline assumed recovery down to standstill"
         + (
@@ -308,9 +355,9 @@ TERMS: tuple[Term, ...] = (
         explanation=lambda p: f"regeneration is limited above {p['soc_threshold_pct']:g} % SOC ({100 * p['share_of_regen_lost']:.0f} % of it lost); the baseline recovered at any charge",
     ),
     Term(
-        "regen_power_limit", _power_cap, ("share_lost",), ((0.0, 1.2),), "shift", "columns",
+        "regen_power_limit", _power_cap, ("share_lost",), ((0.5, 1.2),), "shift", "columns",
         grid=tuple(float(x) for x in (*range(5, 61, 2), 65, 70, 80, 90, 100)), threshold_name="max_regen_power_kw",
-        active=lambda st, cap: -st.regen_battery_w > cap * 1000.0,
+        active=lambda st, cap: -st.regen_battery_w > cap * 1000.0, vehicle_thresholds=True,
         parameters=lambda c, th, ctx: {"max_regen_power_kw": th, "share_of_regen_lost": c["share_lost"]},
         explanation=lambda p: f"regenerative braking is capped at {p['max_regen_power_kw']:.0f} kW at the battery; the baseline recovered hard braking in full"
         + (

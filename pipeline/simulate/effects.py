@@ -729,12 +729,18 @@ class RegenPowerLimit(RegenEffect):
     """Recovered battery power capped at ``max_regen_power_kw`` (seed 001 Fig. 13(b))."""
 
     max_regen_power_kw: float
+    # (vehicle_id, kW) pairs: a vehicle's own cap (an inverter sized for a bus is not a car's);
+    # vehicles not named have max_regen_power_kw. The registry draws none.
+    cap_kw_by_vehicle: tuple[tuple[str, float], ...] = ()
+
+    def cap_kw(self, vehicle_id: str) -> float:
+        return dict(self.cap_kw_by_vehicle).get(vehicle_id, self.max_regen_power_kw)
 
     def limit_w(self, vehicle, samples, recovered_w):
-        return np.minimum(recovered_w, 1000.0 * self.max_regen_power_kw)
+        return np.minimum(recovered_w, 1000.0 * self.cap_kw(vehicle.vehicle_id))
 
     def parameters(self, trips):
-        return {"max_regen_power_kw": self.max_regen_power_kw}
+        return {"max_regen_power_kw": self.max_regen_power_kw, "cap_kw_by_vehicle": dict(self.cap_kw_by_vehicle)}
 
     def description(self):
         return (

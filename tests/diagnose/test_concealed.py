@@ -627,3 +627,33 @@ def test_powertrain_losses_that_differ_by_vehicle_are_fitted_per_vehicle(conceal
     assert at_10["EV01"] == pytest.approx(3.0 * (loss.idle_w + 10.0 * loss.speed_w_per_mps), rel=0.25), at_10
     before, after = _mape_no_battery(case, "baseline"), _mape_no_battery(case, "diagnosed")
     assert after <= 0.25 * before and after < 2.0, (before, after)
+
+
+def test_regen_caps_that_differ_by_vehicle_are_found_per_vehicle(concealed):
+    """Caps of 20, 35, 55 and 80 kW on a delivery van, a sedan, a compact hatch and an SUV. One
+    fleet-wide cap fits none of them (with its share floor, the fleet-wide term is not even
+    accepted); one threshold per vehicle, profiled in turn until none moves, is. The hatch rarely
+    asks for 55 kW, so its cap is the least determined."""
+    import dataclasses
+
+    from pipeline.simulate.effects import make_effect
+
+    caps = {"EV01": 20.0, "EV02": 35.0, "EV03": 55.0, "EV04": 80.0}
+    cap = dataclasses.replace(make_effect("regen_power_limit", np.random.default_rng(1)), cap_kw_by_vehicle=tuple(caps.items()))
+    case = concealed((), 1, effects=(cap,))
+    assert case.names[:1] == ["regen_power_limit"], case.names
+    f = case.finding("regen_power_limit")
+    got = f["parameters"]["max_regen_power_kw_by_vehicle"]
+    for vid in ("EV01", "EV02", "EV04"):
+        assert got[vid] == pytest.approx(caps[vid], rel=0.2), got
+    assert got["EV01"] < got["EV02"] < got["EV03"] < got["EV04"], got
+    assert f["parameters"]["share_of_regen_lost"] > 0.8
+    assert "the threshold is each vehicle's own" in f["explanation"]
+    assert f["heldout_after"]["trip_energy_mape_pct"] < 0.7 * f["heldout_before"]["trip_energy_mape_pct"]
+
+
+def test_a_regen_cap_the_same_on_every_vehicle_stays_one_threshold(concealed):
+    """The control: the matrix's fleet-wide cap keeps one threshold, with its profile interval."""
+    f = concealed(("regen_power_limit",), 1).finding("regen_power_limit")
+    assert "max_regen_power_kw_by_vehicle" not in f["parameters"], f["parameters"]
+    assert "max_regen_power_kw" in f["evidence"]["intervals_95pct"]

@@ -64,3 +64,32 @@ def test_air_density_beside_heaters_that_differ_by_vehicle(outside):
     assert p["rho_kg_m3_at_0c"] == pytest.approx(pressure / (287.05 * 273.15), rel=0.02)
     assert d.final["trip_energy_mape_pct"] < 3.0 < d.baseline["trip_energy_mape_pct"]
     assert np.isfinite(d.final["power_rmse_w"])
+
+
+def test_per_vehicle_idle_losses_and_cold_rolling_are_not_read_as_a_heater(outside):
+    """Powertrain losses that differ by vehicle (the bus idles at 786 W, the city car at 189) and
+    rolling resistance rising in the cold, nothing else. A heater with its onset at the warmest
+    value searched (24 degC) took both in the first round and a rolling_speed the rest; such a
+    heater now goes behind the other candidates, and the two real effects are found."""
+    d, key = outside("--seed", "107", "--effects", "powertrain_loss,rolling_temperature")
+    by = {f.effect: f for f in d.findings}
+    assert set(by) == {"powertrain_loss", "rolling_temperature"}, [(f.effect, f.parameters) for f in d.findings]
+    # eq. (8)'s shape with the generator's exponent: Cr(0) / Cr(20) = (f_r(0) / f_r(20)) ** exponent
+    f0, f20 = 0.0135, 8.53e-7 * 400 - 1.50e-4 * 20 + 0.0135
+    truth_ratio = (f0 / f20) ** key["effect_parameters"]["rolling_temperature"]["shape_exponent"]
+    assert by["rolling_temperature"].parameters["cr_ratio_0c_to_20c"] == pytest.approx(truth_ratio, abs=0.05)
+    assert d.final["trip_energy_mape_pct"] < 0.5 * d.baseline["trip_energy_mape_pct"]
+
+
+def test_regen_caps_by_vehicle_beside_rotational_inertia(outside):
+    """Regen caps of about 21 (city car) to 86 kW (midibus) and a mass factor per vehicle, at 2 Hz.
+    A fleet-wide cap came out 47-53 kW; per vehicle each is near its own, and the inertia is
+    found beside them (not a per-vehicle copper loss standing in for the caps)."""
+    d, key = outside("--seed", "106", "--rate-hz", "2", "--effects", "regen_power_limit,rotational_inertia")
+    by = {f.effect: f for f in d.findings}
+    assert set(by) == {"regen_power_limit", "rotational_inertia"}, [(f.effect, f.parameters) for f in d.findings]
+    got = by["regen_power_limit"].parameters["max_regen_power_kw_by_vehicle"]
+    for vid, cap_kw in key["effect_parameters"]["regen_power_limit"]["cap_kw_by_vehicle"].items():
+        assert got[vid] == pytest.approx(cap_kw, rel=0.25), (vid, got)
+    factors = key["effect_parameters"]["rotational_inertia"]["factor_by_vehicle"].values()
+    assert min(factors) - 0.01 <= by["rotational_inertia"].parameters["mass_factor"] <= max(factors) + 0.01
