@@ -362,7 +362,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
         return (min(inside) - step_lo, max(inside) + step_hi)
 
-    def best_threshold(term, current, record: bool = True):
+    def best_threshold(term, current, record: bool = True, start=None):
         """The term's threshold at the smallest SSE beside ``current``; with ``record``, its profile
         interval (and the thresholds inside it) go to ``profiles`` / ``profiles2`` / ``profile_sets``,
         which the report states: a trial re-profiling (``reprofiled``) leaves them as they are."""
@@ -373,14 +373,45 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             # one threshold per vehicle: from the fleet-wide best, each vehicle's profiled in turn with
             # the others held, until a pass moves none (their columns share no block, but they share
             # the term's coefficient: from a fleet-wide 7 kW cap, one pass left the first vehicle there)
-            start = best_threshold(term.fleet_term, current, record=False)
-            th = ByVehicle(tuple((vid, start) for vid in fleet_vehicles))
+            # The rest of the model is held at its fit without the term, as profile_over holds per-trip
+            # terms (refitting it at each of 4 vehicles x 35 caps x passes took 12 s a round under load),
+            # and each vehicle's block columns at each threshold are computed once.
+            # A vehicle whose data are explained as well without the limit (within chi2(1, 95 %) of its
+            # best, as the profile intervals) has none (None): a vehicle that never asks for more than
+            # its cap would otherwise get the grid value that fits its noise best.
+            # ``start``: the thresholds to start from (re-profiling); else the fleet-wide best.
             fitted_vehicles = [vid for vid in fleet_vehicles if vid in set(bveh[rows].tolist())]
+            unfitted = tuple(vid for vid in fleet_vehicles if vid not in fitted_vehicles)
+            if start is None:
+                t0 = best_threshold(term.fleet_term, current, record=False)
+                start = ByVehicle(tuple((vid, t0) for vid in fleet_vehicles), unfitted)
+            held_y = y - (np.hstack([gg.X for gg in current]) @ sel.fit_groups(current, rows, blocks) if current else 0.0)
+            held = replace(blocks, y=held_y)
+            lo = np.array([b[0] for b in term.bounds])
+            hi = np.array([b[1] for b in term.bounds])
+            mine = {vid: (bveh == vid)[:, None] for vid in fleet_vehicles}
+            at = {t: block_cols(term.fleet_term.columns(st, t)) for t in term.grid}
+
+            def sse(th_c):
+                parts = [at[t] * mine[vid] for vid, t in th_c.values if t is not None]
+                if not parts:
+                    return float(np.sum(held_y[rows] ** 2 * blocks.dur[rows]))
+                X = sum(parts)
+                c = sel.fit_groups([sel.Group(term.effect, X, lo, hi)], rows, held)
+                return float(np.sum((held_y[rows] - X[rows] @ c) ** 2 * blocks.dur[rows]))
+
+            grp0, _ = candidate_groups(term, st, start)
+            deff = sel.design_effect([*current, grp0], rows, blocks)
+            n_eff = max(rows.size - sum(gg.X.shape[1] for gg in current) - len(term.names), 1)
+            th = start
             for _pass in range(4):
                 before_pass = th
                 for vid in fitted_vehicles:
                     candidates = [th.replaced(vid, t) for t in term.grid]
-                    th = candidates[int(np.argmin(profile_over(term, current, candidates, rows)[0]))]
+                    sses = [sse(c) for c in candidates]
+                    best = int(np.argmin(sses))
+                    none_sse = sse(th.replaced(vid, None))
+                    th = th.replaced(vid, None) if none_sse <= sses[best] * (1.0 + 3.84 * deff / n_eff) else candidates[best]
                 if th == before_pass:
                     break
             return th
@@ -475,7 +506,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             term_a, th_a, grp_a = item[0], item[1], item[2]
             if not term_a.grid:
                 continue
-            th_new = best_threshold(term_a, [gg for gg in beside if gg is not grp_a], record=keep)
+            th_new = best_threshold(term_a, [gg for gg in beside if gg is not grp_a], record=keep, start=th_a if isinstance(th_a, ByVehicle) else None)
             if th_new != th_a:
                 moved.append((i, th_new, candidate_groups(term_a, st, th_new)[0]))
         return moved
@@ -554,13 +585,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
                 gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term, th_v))
                 gain_fleet = sel.gain_pct(before, after)
-                log.info("%-24s per vehicle: held-out gain over one fleet-wide term %.2f %%  p %.1e (fleet-wide term alone %.2f %%)", term.effect, gain_v, p_v, gain_fleet)
+                spread = sel.gain_pct(before, after_v) - gain_fleet  # what the per-vehicle form adds, on the same base as gain_fleet
+                log.info("%-24s per vehicle: held-out gain over one fleet-wide term %.2f %%  p %.1e (fleet-wide term alone %.2f %%, the spread adds %.2f %%)", term.effect, gain_v, p_v, gain_fleet, spread)
                 # Hardware that differs by vehicle still has what the vehicles share: a term whose
                 # fleet-wide form explains less than half of what its vehicle-to-vehicle spread adds
                 # stands in for some other per-vehicle error (an outside fleet's regen caps of 21 to
                 # 86 kW: a per-vehicle copper loss with no fleet-wide part, 0.1 % against 2.8 %, took
                 # the place of the rotational inertia that was there).
-                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain_fleet >= PER_VEHICLE_SHARED_FACTOR * gain_v:
+                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain_fleet >= PER_VEHICLE_SHARED_FACTOR * spread:
                     if term.grid:
                         best_threshold(term, current)  # its profile interval, as the report states it
                     th, grp, after = th_v, grp_v, after_v
@@ -578,8 +610,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 grp_v, _ = candidate_groups(term_v, st, th_v)
                 after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
                 gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term_v, th_v))
-                log.info("%-24s threshold per vehicle (%s): held-out gain over one fleet-wide threshold %.2f %%  p %.1e (fleet-wide alone %.2f %%)", term.effect, th_v, gain_v, p_v, gain)
-                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain >= PER_VEHICLE_SHARED_FACTOR * gain_v:
+                spread = sel.gain_pct(before, after_v) - gain
+                log.info("%-24s threshold per vehicle (%s): held-out gain over one fleet-wide threshold %.2f %%  p %.1e (fleet-wide alone %.2f %%, the spread adds %.2f %%)", term.effect, th_v, gain_v, p_v, gain, spread)
+                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain >= PER_VEHICLE_SHARED_FACTOR * spread:
                     profiles.pop(term.effect, None)  # (the fleet-wide threshold's interval: per vehicle there is none)
                     profile_sets.pop(term.effect, None)
                     term, th, grp, after = term_v, th_v, grp_v, after_v
@@ -836,12 +869,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     term_of = {id(item[2]): item[0] for item in accepted}
     for i, gg in enumerate(current):
         if gg.vehicles is not None and rows.size:
-            # a vehicle with no battery trip has no coefficient of its own: the fleet's pooled one
+            # a vehicle with no battery trip has no coefficient of its own: the median of the fitted
+            # vehicles' (not their time-weighted mean, which the one vehicle that differs dominates:
+            # a 3x heater pulled a car's trips never fitted from 2.5 to 10.8 % MAPE)
             nv = len(gg.vehicles)
             c = coef_pred[offsets[i] : offsets[i + 1]].reshape(nv, -1)
-            pooled, _ = sel.pooled_coefficients(gg, coef_pred[offsets[i] : offsets[i + 1]], rows, blocks)
             empty = _empty_columns(gg.X, rows).reshape(nv, -1)
-            coef_pred[offsets[i] : offsets[i + 1]] = np.where(empty, pooled[None, :], c).ravel()
+            fallback = np.array([np.median(c[~empty[:, j], j]) if (~empty[:, j]).any() else 0.0 for j in range(c.shape[1])])
+            coef_pred[offsets[i] : offsets[i + 1]] = np.where(empty, fallback[None, :], c).ravel()
         if not gg.per_trip:
             continue
         trips_in = np.unique(btrip)
@@ -946,6 +981,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             # A coefficient held at a bound other than "absent" (0) says the term's shape does not
             # fit this data well: its parameters then describe the bound, not the car.
             at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
+            if grp.vehicles is not None:  # (and a vehicle's own coefficient at a bound, which the pooled figure hides)
+                per_v = c_group.reshape(len(grp.vehicles), -1)
+                at_bound += [
+                    f"{REPORTED_AS.get(n, n)} of {vid} at its bound {v:g}"
+                    for vid, row in zip(grp.vehicles, per_v, strict=True) for n, v, (lo_b, hi_b) in zip(term.names, row.tolist(), term.bounds, strict=True)
+                    for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)
+                ]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
             if edge := _grid_edge_note(term, th, skip=onset_unknown):
@@ -1352,7 +1394,7 @@ def _by_vehicle_note(term, params_: dict) -> str:
     """What the report says of a term fitted per vehicle: that it was, and its first parameter vehicle by vehicle."""
     key = next((k for k in params_ if k.endswith("_by_vehicle") and not k.startswith("constant_")), None)
     per = params_.get(key) or {}
-    shown = ", ".join(f"{vid} {val:.4g}" for vid, val in sorted(per.items()))
+    shown = ", ".join(f"{vid} {val:.0f}" if abs(val) >= 100 else f"{vid} {val:.3g}" for vid, val in sorted(per.items()))
     return (
         "fitted per vehicle, as one fleet-wide term predicted the held-out trips worse (the vehicles' own hardware differs); "
         "the fleet figures are the vehicles' weighted by their fitted time" + (f"; {key.removesuffix('_by_vehicle')}: {shown}" if shown else "")

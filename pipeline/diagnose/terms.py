@@ -148,15 +148,24 @@ def _col(x):
 
 @dataclass(frozen=True)
 class ByVehicle:
-    """A threshold per vehicle: ((vehicle_id, value), ...) in the fleet's vehicle order."""
+    """A threshold per vehicle: ((vehicle_id, value), ...) in the fleet's vehicle order.
 
-    values: tuple[tuple[str, float], ...]
+    A value of None: the vehicle shows no such limit (its column is zero). ``unfitted``: vehicles
+    with no battery trip, which keep the fleet-wide value for their predictions but are not
+    reported as measured.
+    """
 
-    def replaced(self, vehicle_id: str, value: float) -> ByVehicle:
-        return ByVehicle(tuple((v, value if v == vehicle_id else t) for v, t in self.values))
+    values: tuple[tuple[str, float | None], ...]
+    unfitted: tuple[str, ...] = ()
+
+    def replaced(self, vehicle_id: str, value: float | None) -> ByVehicle:
+        return ByVehicle(tuple((v, value if v == vehicle_id else t) for v, t in self.values), self.unfitted)
+
+    def measured(self) -> dict[str, float | None]:
+        return {v: t for v, t in self.values if v not in self.unfitted}
 
     def __str__(self) -> str:
-        return ", ".join(f"{v} {t:g}" for v, t in self.values)
+        return ", ".join(f"{v} {'none' if t is None else f'{t:g}'}" for v, t in self.measured().items())
 
 
 def with_vehicle_thresholds(term: Term) -> Term:
@@ -166,21 +175,33 @@ def with_vehicle_thresholds(term: Term) -> Term:
     parameters are the fleet term's at the median threshold, with ``<threshold>_by_vehicle``.
     """
 
+    def per_vehicle(fn, st: State, th: ByVehicle) -> np.ndarray:
+        parts = [fn(st, t) * (st.vehicle == v)[:, None] for v, t in th.values if t is not None]
+        return sum(parts) if parts else np.zeros((st.v.size, len(term.names)))
+
     def columns(st: State, th: ByVehicle) -> np.ndarray:
-        return sum(term.columns(st, t) * (st.vehicle == v)[:, None] for v, t in th.values)
+        return per_vehicle(term.columns, st, th)
 
     def active(st: State, th: ByVehicle) -> np.ndarray:
-        return np.logical_or.reduce([term.active(st, t) & (st.vehicle == v) for v, t in th.values])
+        return np.logical_or.reduce([np.zeros(st.v.size, bool)] + [term.active(st, t) & (st.vehicle == v) for v, t in th.values if t is not None])
 
     def parameters(c: dict, th: ByVehicle, ctx: dict) -> dict:
-        median = float(np.median([t for _, t in th.values]))
-        return term.parameters(c, median, ctx) | {f"{term.threshold_name}_by_vehicle": dict(th.values)}
+        found = {v: t for v, t in th.measured().items() if t is not None}
+        median = float(np.median(list(found.values()))) if found else float("nan")
+        return term.parameters(c, median, ctx) | {
+            f"{term.threshold_name}_by_vehicle": found,
+            "vehicles_without_limit": [v for v, t in th.measured().items() if t is None],
+        }
 
     def explanation(p: dict) -> str:
         per = ", ".join(f"{v} {t:g}" for v, t in p[f"{term.threshold_name}_by_vehicle"].items())
-        return term.explanation(p) + f"; the threshold is each vehicle's own ({per}; {term.threshold_name} is their median)"
+        none = p.get("vehicles_without_limit") or []
+        return term.explanation(p) + (
+            f"; the threshold is each vehicle's own ({per}; {term.threshold_name} is their median"
+            + (f"; none found on {', '.join(none)}, whose data are as well explained without it" if none else "") + ")"
+        )
 
-    null_columns = None if term.null_columns is None else (lambda st, th: sum(term.null_columns(st, t) * (st.vehicle == v)[:, None] for v, t in th.values))
+    null_columns = None if term.null_columns is None else (lambda st, th: per_vehicle(term.null_columns, st, th))
     return replace(
         term, columns=columns, active=active, parameters=parameters, explanation=explanation, null_columns=null_columns,
         vehicle_thresholds=False, fleet_term=term,
@@ -367,7 +388,8 @@ TERMS: tuple[Term, ...] = (
         ),
     ),
     Term(
-        "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k"), ((0.0, 500.0), (0.0, 500.0)), "trip", "temp_c",
+        # (slopes up to 1 kW/K: a midibus heating a 20 K difference draws 10-20 kW)
+        "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k"), ((0.0, 1000.0), (0.0, 1000.0)), "trip", "temp_c",
         grid=tuple(float(x) / 2 for x in range(24, 49)), threshold_name="heating_below_c",
         grid2=tuple(float(x) / 2 for x in range(32, 73)), threshold2_name="cooling_above_c",
         active=lambda st, th: np.isfinite(st.temp_c) & ((st.temp_c < th[0]) | (st.temp_c > th[1])),

@@ -630,26 +630,57 @@ def test_powertrain_losses_that_differ_by_vehicle_are_fitted_per_vehicle(conceal
 
 
 def test_regen_caps_that_differ_by_vehicle_are_found_per_vehicle(concealed):
-    """Caps of 20, 35, 55 and 80 kW on a delivery van, a sedan, a compact hatch and an SUV. One
-    fleet-wide cap fits none of them (with its share floor, the fleet-wide term is not even
-    accepted); one threshold per vehicle, profiled in turn until none moves, is. The hatch rarely
-    asks for 55 kW, so its cap is the least determined."""
+    """Caps of 20, 35 and 55 kW on a delivery van, a sedan and a compact hatch, and none on the SUV
+    (1000 kW). One fleet-wide cap fits none of them; one threshold per vehicle, profiled in turn
+    until none moves, does, and a vehicle whose data are explained as well without a cap (within
+    chi2(1, 95 %) of its best) is said to have none, not given the grid value that fits its noise:
+    the SUV, and the hatch, which seldom asks for 55 kW."""
     import dataclasses
 
     from pipeline.simulate.effects import make_effect
 
-    caps = {"EV01": 20.0, "EV02": 35.0, "EV03": 55.0, "EV04": 80.0}
+    caps = {"EV01": 20.0, "EV02": 35.0, "EV03": 55.0, "EV04": 1000.0}
     cap = dataclasses.replace(make_effect("regen_power_limit", np.random.default_rng(1)), cap_kw_by_vehicle=tuple(caps.items()))
     case = concealed((), 1, effects=(cap,))
     assert case.names[:1] == ["regen_power_limit"], case.names
     f = case.finding("regen_power_limit")
     got = f["parameters"]["max_regen_power_kw_by_vehicle"]
-    for vid in ("EV01", "EV02", "EV04"):
+    for vid in ("EV01", "EV02"):
         assert got[vid] == pytest.approx(caps[vid], rel=0.2), got
-    assert got["EV01"] < got["EV02"] < got["EV03"] < got["EV04"], got
+    assert "EV04" not in got and "EV04" in f["parameters"]["vehicles_without_limit"], f["parameters"]
+    assert got["EV01"] < got["EV02"] < got.get("EV03", np.inf), got
     assert f["parameters"]["share_of_regen_lost"] > 0.8
-    assert "the threshold is each vehicle's own" in f["explanation"]
-    assert f["heldout_after"]["trip_energy_mape_pct"] < 0.7 * f["heldout_before"]["trip_energy_mape_pct"]
+    assert "the threshold is each vehicle's own" in f["explanation"] and "none found on" in f["explanation"]
+    assert f["heldout_after"]["trip_energy_mape_pct"] < 0.8 * f["heldout_before"]["trip_energy_mape_pct"]
+
+
+def test_a_vehicle_without_battery_trips_gets_the_median_of_the_per_vehicle_heaters(concealed, tmp_path):
+    """With one vehicle's heater 3x and another vehicle's trips all logged without battery data,
+    that vehicle has no coefficient of its own: it takes the median of the fitted vehicles'
+    (the time-weighted mean, which the 3x vehicle dominates, put its trips at 11 % MAPE)."""
+    import shutil
+
+    import duckdb
+
+    from pipeline.diagnose.run import diagnose
+
+    heater = _scaled_by_vehicle("auxiliary_load", 1, {"EV01": 3.0})
+    case = concealed((), 1, effects=(heater,))
+    root = tmp_path / "copy"
+    shutil.copytree(case.db.parent, root, ignore=shutil.ignore_patterns("*.lock"))
+    db = root / case.db.name
+    con = duckdb.connect(str(db))
+    con.execute("update trips set has_battery_data = false where vehicle_id = 'EV02'")
+    con.close()
+    d = diagnose(db)
+    f = next(x for x in d.findings if x.effect == "auxiliary_load")
+    assert "EV02" not in f.parameters["heating_w_per_k_by_vehicle"], f.parameters
+    truth = pl.read_parquet(case.sim.truth_dir / "truth_samples.parquet").filter(pl.col("vehicle_id") == "EV02")
+    logged = run_query(db, "select vehicle_id, trip_id, timestamp, dt_s from samples where vehicle_id = 'EV02'", max_rows=10**8)
+    true_e = logged.join(truth, on=["vehicle_id", "trip_id", "timestamp"]).group_by("trip_id").agg(((pl.col("true_battery_power_w") * pl.col("dt_s")).sum() / 3.6e6).alias("true_kwh"))
+    pred = pl.DataFrame(d.trip_rows).filter((pl.col("model") == "diagnosed") & (pl.col("vehicle_id") == "EV02")).join(true_e, on="trip_id")
+    mape = float(((pred["energy_kwh_predicted"] / pred["true_kwh"] - 1).abs() * 100).mean())
+    assert pred.height >= 5 and mape < 5.0, mape
 
 
 def test_a_regen_cap_the_same_on_every_vehicle_stays_one_threshold(concealed):

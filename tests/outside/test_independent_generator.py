@@ -70,7 +70,9 @@ def test_per_vehicle_idle_losses_and_cold_rolling_are_not_read_as_a_heater(outsi
     """Powertrain losses that differ by vehicle (the bus idles at 786 W, the city car at 189) and
     rolling resistance rising in the cold, nothing else. A heater with its onset at the warmest
     value searched (24 degC) took both in the first round and a rolling_speed the rest; such a
-    heater now goes behind the other candidates, and the two real effects are found."""
+    heater now goes behind the other candidates, and the two real effects are found. (The loss
+    comes back as one fleet-wide term here: per vehicle it predicted the held-out trips 0.6 %
+    worse beside the unmodelled cold rolling.)"""
     d, key = outside("--seed", "107", "--effects", "powertrain_loss,rolling_temperature")
     by = {f.effect: f for f in d.findings}
     assert set(by) == {"powertrain_loss", "rolling_temperature"}, [(f.effect, f.parameters) for f in d.findings]
