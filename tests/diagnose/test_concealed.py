@@ -431,13 +431,25 @@ def test_an_auxiliary_power_too_low_in_the_table_is_named_as_such(tmp_path):
     assert "auxiliary_power_w too low in the vehicle table" in by["powertrain_loss"].explanation
 
 
-def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(tmp_path):
+def _regen_cap_without_share_floor():
+    """The candidate terms with the regen cap free to lose any share of the recovery above it (0-1.2),
+    as before its share floor of 0.5: a partial "cap" that the tests below need to exist."""
+    import dataclasses
+
+    from pipeline.diagnose.terms import TERMS
+
+    return tuple(dataclasses.replace(t, bounds=((0.0, 1.2),)) if t.effect == "regen_power_limit" else t for t in TERMS)
+
+
+def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(tmp_path, monkeypatch):
     """No concealed effect, but the table's regen efficiencies 0.05 too high: the baseline
-    recovers too much in every braking, and a regen power cap took the hardest of it (accepted
-    before). Beside a fleet-wide scale of the recovered power it no longer beats its null, so it is
-    dropped and listed with that reason (an outside generator's spurious cutoff beside a heater
-    went the same way)."""
+    recovers too much in every braking. A regen power cap free to lose part of the recovery above
+    it took the hardest of it (accepted before); beside a fleet-wide scale of the recovered power it
+    no longer beats its null, so it is dropped and listed with that reason (an outside generator's
+    spurious cutoff beside a heater went the same way). With the cap's share floor (it loses at
+    least half), no regen limit is found in the first place."""
     from pipeline import run
+    from pipeline.diagnose import run as diagnose_run
     from pipeline.diagnose.run import diagnose
     from pipeline.simulate import SimulationConfig, simulate_fleet
 
@@ -447,6 +459,9 @@ def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(t
     table.with_columns(pl.when(pl.col("regen_efficiency").is_not_null()).then(high).otherwise(None).alias("regen_efficiency")).write_csv(sim.out_dir / "vehicles.csv")
     db = tmp_path / "fleet.duckdb"
     run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    assert not {f.effect for f in d.findings} & {"regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit"}, [f.effect for f in d.findings]
+    monkeypatch.setattr(diagnose_run, "TERMS", _regen_cap_without_share_floor())
     d = diagnose(db)
     assert not {f.effect for f in d.findings} & {"regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit"}, [f.effect for f in d.findings]
     missed = {m["effect"]: m["why_not"] for m in d.near_misses}
@@ -566,6 +581,7 @@ def test_marginal_evidence_must_not_cost_trip_energy(concealed, monkeypatch, ene
     monkeypatch.setattr(sel, "NULL_FACTOR", 1.0)
     monkeypatch.setattr(diagnose_run, "ENERGY_CHECK_P", energy_check_p)
     monkeypatch.setattr(diagnose_run, "REGEN_LIMITS", ())  # the regen-scale re-test would drop the cap too: the energy rule alone here
+    monkeypatch.setattr(diagnose_run, "TERMS", _regen_cap_without_share_floor())  # (with its floor, no such cap is taken at all)
     d = diagnose_run.diagnose(case.db)
     worse = [f for f in d.findings if f.after["trip_energy_mape_pct"] > f.before["trip_energy_mape_pct"]]
     if kept:
