@@ -321,6 +321,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         return sel.expand_by_vehicle(g, bveh, fleet_vehicles) if term.effect in by_vehicle and g.vehicles is None else g
 
     profiles: dict[str, tuple[float, float]] = {}
+    vehicle_profiles: dict[str, dict[str, tuple[float, float]]] = {}  # per-vehicle thresholds' intervals (ByVehicle)
     profiles2: dict[str, tuple[float, float]] = {}  # the second threshold's (Term.grid2)
     # the thresholds inside the profile intervals, as the term takes them (pairs for two)
     profile_sets: dict[str, list] = {}
@@ -404,16 +405,21 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             deff = sel.design_effect([*current, grp0], rows, blocks)
             n_eff = max(rows.size - sum(gg.X.shape[1] for gg in current) - len(term.names), 1)
             th = start
+            spans = {}
             for _pass in range(4):
                 before_pass = th
                 for vid in fitted_vehicles:
                     candidates = [th.replaced(vid, t) for t in term.grid]
                     sses = [sse(c) for c in candidates]
                     best = int(np.argmin(sses))
+                    limit = sses[best] * (1.0 + 3.84 * deff / n_eff)
                     none_sse = sse(th.replaced(vid, None))
-                    th = th.replaced(vid, None) if none_sse <= sses[best] * (1.0 + 3.84 * deff / n_eff) else candidates[best]
+                    th = th.replaced(vid, None) if none_sse <= limit else candidates[best]
+                    spans[vid] = None if none_sse <= limit else profile_interval(term.grid, sses, limit)
                 if th == before_pass:
                     break
+            if record:  # each vehicle's interval, from the last pass (the others at their final values)
+                vehicle_profiles[term.effect] = {vid: span for vid, span in spans.items() if span is not None}
             return th
         if not term.grid2:
             grid = list(term.grid)
@@ -964,6 +970,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                         extra = abs(val) * term.assumed_rel_95[name_p]
                         lo_v, hi_v = val - np.hypot(val - lo_v, extra), val + np.hypot(hi_v - val, extra)
                     intervals[name_p] = [float(f"{lo_v:.4g}"), float(f"{hi_v:.4g}")]
+            if isinstance(th, ByVehicle) and vehicle_profiles.get(term.effect):
+                intervals[f"{term.threshold_name}_by_vehicle"] = {vid: [float(lo_v), float(hi_v)] for vid, (lo_v, hi_v) in vehicle_profiles[term.effect].items() if vid not in th.unfitted}
             if term.threshold_name and term.effect in profiles and term.threshold_name not in onset_unknown:
                 intervals[term.threshold_name] = [float(profiles[term.effect][0]), float(profiles[term.effect][1])]
             if term.threshold2_name and term.effect in profiles2 and term.threshold2_name not in onset_unknown:

@@ -661,8 +661,11 @@ def test_regen_caps_that_differ_by_vehicle_are_found_per_vehicle(concealed):
     assert case.names[:1] == ["regen_power_limit"], case.names
     f = case.finding("regen_power_limit")
     got = f["parameters"]["max_regen_power_kw_by_vehicle"]
+    spans = case.report["findings"][0]["evidence"]["intervals_95pct"]["max_regen_power_kw_by_vehicle"]
     for vid in ("EV01", "EV02"):
         assert got[vid] == pytest.approx(caps[vid], rel=0.2), got
+        assert spans[vid][0] <= caps[vid] <= spans[vid][1], spans
+    assert set(spans) == set(got)  # (no interval for a vehicle with none found)
     assert "EV04" not in got and "EV04" in f["parameters"]["vehicles_without_limit"], f["parameters"]
     assert got["EV01"] < got["EV02"] < got.get("EV03", np.inf), got
     assert f["parameters"]["share_of_regen_lost"] > 0.8

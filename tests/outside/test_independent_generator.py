@@ -91,7 +91,9 @@ def test_regen_caps_by_vehicle_beside_rotational_inertia(outside):
     by = {f.effect: f for f in d.findings}
     assert set(by) == {"regen_power_limit", "rotational_inertia"}, [(f.effect, f.parameters) for f in d.findings]
     got = by["regen_power_limit"].parameters["max_regen_power_kw_by_vehicle"]
+    spans = by["regen_power_limit"].intervals["max_regen_power_kw_by_vehicle"]  # each vehicle's profile interval
     for vid, cap_kw in key["effect_parameters"]["regen_power_limit"]["cap_kw_by_vehicle"].items():
         assert got[vid] == pytest.approx(cap_kw, rel=0.25), (vid, got)
+        assert spans[vid][0] <= cap_kw <= spans[vid][1], (vid, cap_kw, spans)
     factors = key["effect_parameters"]["rotational_inertia"]["factor_by_vehicle"].values()
     assert min(factors) - 0.01 <= by["rotational_inertia"].parameters["mass_factor"] <= max(factors) + 0.01
