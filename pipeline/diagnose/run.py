@@ -21,6 +21,7 @@ The flow, in order:
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -309,16 +310,16 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         hi = np.array([b[1] for b in term.bounds])
         if term.per_trip:
             grouping = btrip if trip_grouping is None else trip_grouping
-            Xe, lo_e, hi_e = sel._per_trip_expand(Xb, grouping, lo, hi)
+            Xe, lo_e, hi_e = sel.expand_by(Xb, grouping, lo, hi)
             return sel.Group(term.effect, Xe, lo_e, hi_e, per_trip=True), Xs
         return by_vehicle_if_chosen(term, sel.Group(term.effect, Xb, lo, hi)), Xs
 
     # Effects fitted per vehicle (Term.vehicle_specific, chosen on held-out trips in the forward search)
     by_vehicle: set[str] = set()
-    fleet_vehicles = tuple(sorted(set(bveh.tolist())))
+    fleet_vehicles = tuple(np.unique(bveh).tolist())  # (the order expand_by_vehicle gives them)
 
     def by_vehicle_if_chosen(term, g):
-        return sel.expand_by_vehicle(g, bveh, fleet_vehicles) if term.effect in by_vehicle and g.vehicles is None else g
+        return sel.expand_by_vehicle(g, bveh) if term.effect in by_vehicle and g.vehicles is None else g
 
     profiles: dict[str, tuple[float, float]] = {}
     vehicle_profiles: dict[str, dict[str, tuple[float, float]]] = {}  # per-vehicle thresholds' intervals (ByVehicle)
@@ -363,6 +364,60 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         step_hi = grid[j + 1] - grid[j] if j + 1 < len(grid) else (grid[-1] - grid[-2] if len(grid) > 1 else 0.0)
         return (min(inside) - step_lo, max(inside) + step_hi)
 
+    def best_vehicle_thresholds(term, current, rows, record: bool, start):
+        """``best_threshold`` of a per-vehicle-threshold term (``Term.fleet_term`` set): a ``ByVehicle``."""
+        # one threshold per vehicle: from the fleet-wide best, each vehicle's profiled in turn with
+        # the others held, until a pass moves none (their columns share no block, but they share
+        # the term's coefficient: from a fleet-wide 7 kW cap, one pass left the first vehicle there)
+        # The rest of the model is held at its fit without the term, as profile_over holds per-trip
+        # terms (refitting it at each of 4 vehicles x 35 caps x passes took 12 s a round under load),
+        # and each vehicle's block columns at each threshold are computed once.
+        # A vehicle whose data are explained as well without the limit (within chi2(1, 95 %) of its
+        # best, as the profile intervals) has none (None): a vehicle that never asks for more than
+        # its cap would otherwise get the grid value that fits its noise best.
+        # ``start``: the thresholds to start from (re-profiling); else the fleet-wide best.
+        in_rows = set(bveh[rows].tolist())
+        fitted_vehicles = [vid for vid in fleet_vehicles if vid in in_rows]
+        unfitted = tuple(vid for vid in fleet_vehicles if vid not in fitted_vehicles)
+        if start is None:
+            t0 = best_threshold(term.fleet_term, current, record=False)
+            start = ByVehicle(tuple((vid, t0) for vid in fleet_vehicles), unfitted)
+        held_y = y - (np.hstack([gg.X for gg in current]) @ sel.fit_groups(current, rows, blocks) if current else 0.0)
+        held = replace(blocks, y=held_y)
+        lo = np.array([b[0] for b in term.bounds])
+        hi = np.array([b[1] for b in term.bounds])
+        mine = {vid: (bveh == vid)[:, None] for vid in fleet_vehicles}
+        at = {t: block_cols(term.fleet_term.columns(st, t)) for t in term.grid}
+
+        def sse(th_c):
+            parts = [at[t] * mine[vid] for vid, t in th_c.values if t is not None]
+            if not parts:
+                return float(np.sum(held_y[rows] ** 2 * blocks.dur[rows]))
+            X = sum(parts)
+            c = sel.fit_groups([sel.Group(term.effect, X, lo, hi)], rows, held)
+            return float(np.sum((held_y[rows] - X[rows] @ c) ** 2 * blocks.dur[rows]))
+
+        grp0, _ = candidate_groups(term, st, start)
+        deff = sel.design_effect([*current, grp0], rows, blocks)
+        n_eff = max(rows.size - sum(gg.X.shape[1] for gg in current) - len(term.names), 1)
+        th = start
+        spans = {}
+        for _pass in range(4):
+            before_pass = th
+            for vid in fitted_vehicles:
+                candidates = [th.replaced(vid, t) for t in term.grid]
+                sses = [sse(c) for c in candidates]
+                best = int(np.argmin(sses))
+                limit = sses[best] * (1.0 + 3.84 * deff / n_eff)
+                none_sse = sse(th.replaced(vid, None))
+                th = th.replaced(vid, None) if none_sse <= limit else candidates[best]
+                spans[vid] = None if none_sse <= limit else profile_interval(term.grid, sses, limit)
+            if th == before_pass:
+                break
+        if record:  # each vehicle's interval, from the last pass (the others at their final values)
+            vehicle_profiles[term.effect] = {vid: span for vid, span in spans.items() if span is not None}
+        return th
+
     def best_threshold(term, current, record: bool = True, start=None):
         """The term's threshold at the smallest SSE beside ``current``; with ``record``, its profile
         interval (and the thresholds inside it) go to ``profiles`` / ``profiles2`` / ``profile_sets``,
@@ -371,56 +426,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             return None
         rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))
         if term.fleet_term is not None:
-            # one threshold per vehicle: from the fleet-wide best, each vehicle's profiled in turn with
-            # the others held, until a pass moves none (their columns share no block, but they share
-            # the term's coefficient: from a fleet-wide 7 kW cap, one pass left the first vehicle there)
-            # The rest of the model is held at its fit without the term, as profile_over holds per-trip
-            # terms (refitting it at each of 4 vehicles x 35 caps x passes took 12 s a round under load),
-            # and each vehicle's block columns at each threshold are computed once.
-            # A vehicle whose data are explained as well without the limit (within chi2(1, 95 %) of its
-            # best, as the profile intervals) has none (None): a vehicle that never asks for more than
-            # its cap would otherwise get the grid value that fits its noise best.
-            # ``start``: the thresholds to start from (re-profiling); else the fleet-wide best.
-            fitted_vehicles = [vid for vid in fleet_vehicles if vid in set(bveh[rows].tolist())]
-            unfitted = tuple(vid for vid in fleet_vehicles if vid not in fitted_vehicles)
-            if start is None:
-                t0 = best_threshold(term.fleet_term, current, record=False)
-                start = ByVehicle(tuple((vid, t0) for vid in fleet_vehicles), unfitted)
-            held_y = y - (np.hstack([gg.X for gg in current]) @ sel.fit_groups(current, rows, blocks) if current else 0.0)
-            held = replace(blocks, y=held_y)
-            lo = np.array([b[0] for b in term.bounds])
-            hi = np.array([b[1] for b in term.bounds])
-            mine = {vid: (bveh == vid)[:, None] for vid in fleet_vehicles}
-            at = {t: block_cols(term.fleet_term.columns(st, t)) for t in term.grid}
-
-            def sse(th_c):
-                parts = [at[t] * mine[vid] for vid, t in th_c.values if t is not None]
-                if not parts:
-                    return float(np.sum(held_y[rows] ** 2 * blocks.dur[rows]))
-                X = sum(parts)
-                c = sel.fit_groups([sel.Group(term.effect, X, lo, hi)], rows, held)
-                return float(np.sum((held_y[rows] - X[rows] @ c) ** 2 * blocks.dur[rows]))
-
-            grp0, _ = candidate_groups(term, st, start)
-            deff = sel.design_effect([*current, grp0], rows, blocks)
-            n_eff = max(rows.size - sum(gg.X.shape[1] for gg in current) - len(term.names), 1)
-            th = start
-            spans = {}
-            for _pass in range(4):
-                before_pass = th
-                for vid in fitted_vehicles:
-                    candidates = [th.replaced(vid, t) for t in term.grid]
-                    sses = [sse(c) for c in candidates]
-                    best = int(np.argmin(sses))
-                    limit = sses[best] * (1.0 + 3.84 * deff / n_eff)
-                    none_sse = sse(th.replaced(vid, None))
-                    th = th.replaced(vid, None) if none_sse <= limit else candidates[best]
-                    spans[vid] = None if none_sse <= limit else profile_interval(term.grid, sses, limit)
-                if th == before_pass:
-                    break
-            if record:  # each vehicle's interval, from the last pass (the others at their final values)
-                vehicle_profiles[term.effect] = {vid: span for vid, span in spans.items() if span is not None}
-            return th
+            return best_vehicle_thresholds(term, current, rows, record, start)
         if not term.grid2:
             grid = list(term.grid)
             sses, k = profile_over(term, current, grid, rows)
@@ -532,9 +538,23 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     n_fitted_trips = int((fold_t >= 0).sum())
     # vehicles with enough fitted trips for a coefficient of their own to be judged on held-out ones
-    n_vehicles_fitted = sum(
-        1 for vid in fleet_vehicles if len({t for t in range(n_trips) if fold_t[t] >= 0 and trip_keys[t].split("/")[0] == vid}) >= 3
-    )
+    fitted_per_vehicle = Counter(trip_keys[t].split("/")[0] for t in range(n_trips) if fold_t[t] >= 0)
+    n_vehicles_fitted = sum(1 for n in fitted_per_vehicle.values() if n >= 3)
+
+    def per_vehicle_kept(term, form: str, before, after, after_v, acting) -> bool:
+        """The rule for a per-vehicle form (coefficients or thresholds) against the fleet-wide one.
+
+        It must predict held-out trips better by the margin, consistently (signed-rank p), and
+        hardware that differs by vehicle still has what the vehicles share: a term whose fleet-wide
+        form explains less than half of what its vehicle-to-vehicle spread adds stands in for some
+        other per-vehicle error (an outside fleet's regen caps of 21 to 86 kW: a per-vehicle copper
+        loss with no fleet-wide part, 0.1 % against 2.8 %, took the place of the rotational inertia
+        that was there). Both gains are shares of the error before the term."""
+        gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting)
+        gain_fleet = sel.gain_pct(before, after)
+        spread = sel.gain_pct(before, after_v) - gain_fleet
+        log.info("%-24s %s: held-out gain over the fleet-wide form %.2f %%  p %.1e (fleet-wide alone %.2f %%, the spread adds %.2f %%)", term.effect, form, gain_v, p_v, gain_fleet, spread)
+        return gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain_fleet >= PER_VEHICLE_SHARED_FACTOR * spread
     current = list(base_groups)
     moved_any = False  # an accepted threshold was re-profiled: its evidence is measured again at the end
     sc_folds = sel.score(current, blocks, "folds", n_trips)
@@ -589,16 +609,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 th_v = best_threshold(term, current, record=False)
                 grp_v, _ = candidate_groups(term, st, th_v)
                 after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
-                gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term, th_v))
-                gain_fleet = sel.gain_pct(before, after)
-                spread = sel.gain_pct(before, after_v) - gain_fleet  # what the per-vehicle form adds, on the same base as gain_fleet
-                log.info("%-24s per vehicle: held-out gain over one fleet-wide term %.2f %%  p %.1e (fleet-wide term alone %.2f %%, the spread adds %.2f %%)", term.effect, gain_v, p_v, gain_fleet, spread)
-                # Hardware that differs by vehicle still has what the vehicles share: a term whose
-                # fleet-wide form explains less than half of what its vehicle-to-vehicle spread adds
-                # stands in for some other per-vehicle error (an outside fleet's regen caps of 21 to
-                # 86 kW: a per-vehicle copper loss with no fleet-wide part, 0.1 % against 2.8 %, took
-                # the place of the rotational inertia that was there).
-                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain_fleet >= PER_VEHICLE_SHARED_FACTOR * spread:
+                if per_vehicle_kept(term, "per vehicle", before, after, after_v, acting_trips(term, th_v)):
                     if term.grid:
                         best_threshold(term, current)  # its profile interval, as the report states it
                     th, grp, after = th_v, grp_v, after_v
@@ -615,10 +626,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 th_v = best_threshold(term_v, current)
                 grp_v, _ = candidate_groups(term_v, st, th_v)
                 after_v = sel.score([*current, grp_v], blocks, scheme, n_trips)
-                gain_v, p_v = sel.gain_pct(after, after_v), sel.p_value(after, after_v, acting_trips(term_v, th_v))
-                spread = sel.gain_pct(before, after_v) - gain
-                log.info("%-24s threshold per vehicle (%s): held-out gain over one fleet-wide threshold %.2f %%  p %.1e (fleet-wide alone %.2f %%, the spread adds %.2f %%)", term.effect, th_v, gain_v, p_v, gain, spread)
-                if gain_v > sel.MIN_MARGIN_PCT and p_v < sel.MAX_P and gain >= PER_VEHICLE_SHARED_FACTOR * spread:
+                if per_vehicle_kept(term, f"threshold per vehicle ({th_v})", before, after, after_v, acting_trips(term_v, th_v)):
                     profiles.pop(term.effect, None)  # (the fleet-wide threshold's interval: per vehicle there is none)
                     profile_sets.pop(term.effect, None)
                     term, th, grp, after = term_v, th_v, grp_v, after_v
@@ -988,14 +996,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not term.per_trip:
             # A coefficient held at a bound other than "absent" (0) says the term's shape does not
             # fit this data well: its parameters then describe the bound, not the car.
-            at_bound = [f"{REPORTED_AS.get(n, n)} at its bound {v:g}" for n, v, (lo_b, hi_b) in zip(term.names, c.tolist(), term.bounds, strict=True) for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)]
+            at_bound = _at_bound(term, c)
             if grp.vehicles is not None:  # (and a vehicle's own coefficient at a bound, which the pooled figure hides)
-                per_v = c_group.reshape(len(grp.vehicles), -1)
-                at_bound += [
-                    f"{REPORTED_AS.get(n, n)} of {vid} at its bound {v:g}"
-                    for vid, row in zip(grp.vehicles, per_v, strict=True) for n, v, (lo_b, hi_b) in zip(term.names, row.tolist(), term.bounds, strict=True)
-                    for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)
-                ]
+                at_bound += [note for vid, row in zip(grp.vehicles, c_group.reshape(len(grp.vehicles), -1), strict=True) for note in _at_bound(term, row, f" of {vid}")]
             if at_bound:
                 explanation += f"; {', '.join(at_bound)}: read its parameters with care"
             if edge := _grid_edge_note(term, th, skip=onset_unknown):
@@ -1369,6 +1372,15 @@ def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_grou
     if not np.isfinite(ci).all():
         return None
     return c, ci
+
+
+def _at_bound(term, coefs: np.ndarray, of: str = "") -> list[str]:
+    """A note per coefficient held at a bound other than "absent" (0)."""
+    return [
+        f"{REPORTED_AS.get(n, n)}{of} at its bound {v:g}"
+        for n, v, (lo_b, hi_b) in zip(term.names, coefs.tolist(), term.bounds, strict=True)
+        for b_ in (lo_b, hi_b) if b_ != 0.0 and abs(v - b_) <= 1e-6 * max(abs(b_), 1.0)
+    ]
 
 
 def _pooled_empty(grp, rows: np.ndarray) -> np.ndarray:

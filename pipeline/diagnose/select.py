@@ -69,21 +69,23 @@ class Group:
     vehicles: tuple[str, ...] | None = None
 
 
-def _per_trip_expand(X: np.ndarray, trip: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    trips = np.unique(trip)
+def expand_by(X: np.ndarray, label: np.ndarray, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The columns of ``X`` repeated once per distinct ``label`` (per block: a trip, a vehicle), in
+    ``np.unique`` order, each zero outside its label's blocks; the bounds repeated alike."""
+    labels = np.unique(label)
     cols, los, his = [], [], []
-    for t in trips:
-        m = (trip == t)[:, None]
+    for t in labels:
+        m = (label == t)[:, None]
         cols.append(X * m)
         los.append(lo)
         his.append(hi)
     return np.hstack(cols), np.concatenate(los), np.concatenate(his)
 
 
-def expand_by_vehicle(g: Group, vehicle: np.ndarray, vehicles: tuple[str, ...]) -> Group:
-    """``g`` with its columns fitted separately per vehicle (``vehicle``: per block)."""
-    X = np.hstack([g.X * (vehicle == vid)[:, None] for vid in vehicles])
-    return Group(g.name, X, np.tile(g.lo, len(vehicles)), np.tile(g.hi, len(vehicles)), g.per_trip, tuple(vehicles))
+def expand_by_vehicle(g: Group, vehicle: np.ndarray) -> Group:
+    """``g`` with its columns fitted separately per vehicle (``vehicle``: per block; vehicles in sorted order)."""
+    X, lo, hi = expand_by(g.X, vehicle, g.lo, g.hi)
+    return Group(g.name, X, lo, hi, g.per_trip, tuple(np.unique(vehicle).tolist()))
 
 
 def pooled_coefficients(g: Group, c: np.ndarray, rows: np.ndarray, b: Blocks, ci: np.ndarray | None = None):
