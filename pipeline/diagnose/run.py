@@ -1257,7 +1257,7 @@ def _grid_edge_note(term, th, skip: tuple[str, ...] | list[str] = ()) -> str:
     if not term.grid or th is None:
         return ""
     if isinstance(th, ByVehicle):
-        at = [f"{vid} {t:g}" for vid, t in th.values if t in (term.grid[0], term.grid[-1])]
+        at = [f"{vid} {t:g}" for vid, t in th.measured().items() if t in (term.grid[0], term.grid[-1])]  # (not a vehicle with no battery trip: it keeps the fleet-wide start)
         return f"{term.threshold_name} at an end of the values searched ({term.grid[0]:g} to {term.grid[-1]:g}) for {', '.join(at)}: a bound of the search, not an estimate" if at else ""
     notes = []
     first = th[0] if isinstance(th, tuple) else th
