@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from pipeline.constants import GRAVITY_MPS2
 from pipeline.derive.soc import dequantised_soc_by_trip
 from pipeline.diagnose import select as sel
 from pipeline.diagnose.terms import CONFUSABLE, TERMS, ByVehicle, State, with_vehicle_thresholds
@@ -250,6 +251,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     def block_cols(x):
         return blocks_all.mean(x)
 
+    block_mass = block_cols(st.mass_kg[:, None])[:, 0]  # (a block lies within one trip, so one vehicle's mass)
+
     # Re-fit, jointly with every candidate, the baseline parameters that were identified
     # from data (they may have absorbed the missing physics) or defaulted by `fit` where the
     # data could not separate them; vehicle-table values stand.
@@ -311,6 +314,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if term.per_trip:
             grouping = btrip if trip_grouping is None else trip_grouping
             Xe, lo_e, hi_e = sel.expand_by(Xb, grouping, lo, hi)
+            if term.effect == "payload_mass":
+                hi_e = np.maximum(hi_e, _payload_upper_kg(grouping, block_mass))
             return sel.Group(term.effect, Xe, lo_e, hi_e, per_trip=True), Xs
         return by_vehicle_if_chosen(term, sel.Group(term.effect, Xb, lo, hi)), Xs
 
@@ -930,7 +935,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if term.per_trip:
             params_ = _per_trip_parameters(term, c, btrip, blocks, st, trip_keys, of_sample, block_cols)
             if term.effect == "payload_mass" and rows.size:  # (not the wind: see _per_trip_intervals)
-                intervals = _per_trip_intervals(term, c, _per_trip_variances(grp, rows, y[rows] - X_all[rows] @ coef_all, blocks), trip_keys)
+                intervals = _per_trip_intervals(term, c, _per_trip_variances(grp, rows, y[rows] - X_all[rows] @ coef_all, blocks), trip_keys, grp.hi)
         else:
             c, ci_group = sel.pooled_coefficients(grp, c_group, rows, blocks, coef_ci.get(id(grp)))
             names = dict(zip(term.names, c.tolist(), strict=True))
@@ -1036,9 +1041,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         )
 
     final_metrics = metrics(sc_folds.pred)
+    inertia_item = next((item for item in accepted if item[0].effect == "rotational_inertia"), None)
+    inertia_finding = next((f for f in findings if f.effect == "rotational_inertia"), None)
+    mass_noted = inertia_item is not None and inertia_finding is not None and _note_curb_mass_alternative(
+        inertia_finding, inertia_item[2], current, st, blocks, block_cols, sc_folds, n_trips, bveh
+    )
     moving_dt = dt_s[np.isfinite(dt_s) & (dt_s > 0) & (v > 0.5)]
     moving_v = v[np.isfinite(v) & (v > 0.5)]
-    _note_mass_signature(findings, float(np.median(moving_dt)) if moving_dt.size else 1.0, float(moving_v.mean()) if moving_v.size else 10.0)
+    _note_mass_signature(findings, float(np.median(moving_dt)) if moving_dt.size else 1.0, float(moving_v.mean()) if moving_v.size else 10.0, mass_noted)
 
     # unexplained: structure left that no catalogue term accounts for
     from pipeline.diagnose.unexplained import FEATURES as UFEATURES
@@ -1435,7 +1445,48 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
 
 
-def _note_mass_signature(findings: list, period_s: float = 1.0, moving_speed_mps: float = 10.0) -> None:
+def _note_curb_mass_alternative(finding, inertia_group, current: list, st: State, blocks, block_cols, sc_now, n_trips: int, bveh: np.ndarray) -> bool:
+    """Say so where a curb mass above the vehicle table's explains the data as well as rotational inertia.
+
+    A table's mass too low (a driver, a battery upgrade, a van's fitted racking left out) raises
+    acceleration power as rotational inertia does, and rolling and grade power beside it, which
+    inertia does not. The finding's group is replaced by a per-vehicle share of extra mass in the
+    rolling and acceleration terms (through the drivetrain), with the rest of the model as it is,
+    and both are scored on the same held-out trips. Where the inertia does not predict them better
+    by the selection's margin, the data cannot tell the two apart (where `fit` identified Cr, it
+    takes the rolling part either way) and the report says so. The grade part is left to the base
+    model's grade scale, as in the payload term: GPS grade errors sit in the residual in proportion
+    to the grade power, and with it the extra mass lost to the inertia by 3 % of the squared error
+    on a fleet whose only fault was the mass. (An outside fleet whose table had every mass 5 % low,
+    and nothing concealed, came back as a mass factor of 1.050 with no word of the mass.)
+    """
+    alpha = np.arctan(st.grade_pct / 100.0)
+    per_share = st.drivetrain(st.mass_kg * (st.a + GRAVITY_MPS2 * st.cr * np.cos(alpha)) * st.v)
+    mass_group = sel.expand_by_vehicle(sel.Group("curb_mass_check", block_cols(per_share[:, None]), np.array([0.0]), np.array([0.3])), bveh)
+    alt = [mass_group if gg is inertia_group else gg for gg in current]
+    scheme = _scheme(current)
+    now = sc_now if scheme == "folds" else sel.score(current, blocks, scheme, n_trips)
+    sc_alt = sel.score(alt, blocks, scheme, n_trips)
+    margin = sel.gain_pct(sc_alt, now)  # how much better the inertia predicts the held-out trips
+    log.info("curb mass check: inertia beats a per-vehicle extra mass by %.2f %%", margin)
+    if margin >= sel.MIN_MARGIN_PCT:
+        return False
+    rows = np.flatnonzero(np.isfinite(blocks.y) & (blocks.fold >= 0))
+    coef = sel.fit_groups(alt, rows, blocks)
+    offsets = sel.column_offsets(alt)
+    k = next(i for i, gg in enumerate(alt) if gg is mass_group)
+    empty = _empty_columns(mass_group.X, rows)
+    shares = [f"{vid} {100.0 * float(c):+.1f} %" for vid, c, e in zip(mass_group.vehicles, coef[offsets[k] : offsets[k + 1]], empty, strict=True) if not e]
+    how = "as well" if margin > -sel.MIN_MARGIN_PCT else f"better (by {-margin:.2f} % of the squared error)"
+    finding.explanation += (
+        f"; the data cannot tell it apart from a curb mass above the vehicle table's ({', '.join(shares)}), which raises rolling (and "
+        f"grade) power as well as acceleration power and predicts the trips held out {how}: check the table's curb_mass_kg before "
+        "reading it as rotating parts"
+    )
+    return True
+
+
+def _note_mass_signature(findings: list, period_s: float = 1.0, moving_speed_mps: float = 10.0, inertia_noted: bool = False) -> None:
     """Say so where the accepted terms together look like a curb mass the vehicle table has too low.
 
     A mass above the table's raises rolling power (in proportion to v) and acceleration power
@@ -1455,7 +1506,8 @@ def _note_mass_signature(findings: list, period_s: float = 1.0, moving_speed_mps
             "which raises rolling and acceleration power alike: check the table's curb_mass_kg before reading either term as drivetrain physics"
         )
         pt.explanation += note
-        inertia.explanation += note
+        if not inertia_noted:  # (``_note_curb_mass_alternative`` has said it on the inertia, with its own test)
+            inertia.explanation += note
     elif (
         pt is not None and pt.parameters.get("idle_w", 0.0) > 0.0 and pt.parameters.get("copper_w_per_kn2", 0.0) < 25.0
         and pt.parameters.get("speed_w_per_mps", 0.0) * moving_speed_mps < 0.2 * pt.parameters["idle_w"]
@@ -1541,6 +1593,21 @@ def _where(term, th) -> str:
     }.get(term.effect, "")
 
 
+PAYLOAD_MAX_OF_CURB = 0.75
+"""Upper bound of a trip's payload as a share of its vehicle's mass, where that passes the term's own
+bound (2000 kg): a 12 t city bus carries 6-8 t of passengers full, a 3.5 t van 1.2-1.5 t, a car
+0.4-0.6 t. (At 2000 kg flat an outside 8.6 t midibus's 2400 kg trips ran into the bound.)"""
+
+
+def _payload_upper_kg(grouping: np.ndarray, block_mass: np.ndarray) -> np.ndarray:
+    """Per label of ``grouping`` (``np.unique`` order, as ``select.expand_by`` lays out its columns), the
+    heaviest vehicle mass of its blocks times ``PAYLOAD_MAX_OF_CURB``."""
+    labels, inv = np.unique(grouping, return_inverse=True)
+    top = np.zeros(labels.size)
+    np.maximum.at(top, inv, np.nan_to_num(block_mass))
+    return PAYLOAD_MAX_OF_CURB * top
+
+
 def _per_trip_variances(grp, rows: np.ndarray, resid: np.ndarray, blocks, lags: int = 3) -> dict[int, tuple[int, float]]:
     """(column index, variance) of each trip's coefficient of a one-column per-trip term, by trip code.
 
@@ -1565,17 +1632,17 @@ def _per_trip_variances(grp, rows: np.ndarray, resid: np.ndarray, blocks, lags: 
     return out
 
 
-def _per_trip_intervals(term, c: np.ndarray, var: dict[int, tuple[int, float]], trip_keys: list[str]) -> dict[str, dict[str, list[float]]]:
-    """95 % intervals of the per-trip payloads [kg], trip key -> [low, high], within the term's bounds.
+def _per_trip_intervals(term, c: np.ndarray, var: dict[int, tuple[int, float]], trip_keys: list[str], hi: np.ndarray) -> dict[str, dict[str, list[float]]]:
+    """95 % intervals of the per-trip payloads [kg], trip key -> [low, high], within each trip's bounds (``hi``: per column).
 
     (Per-trip headwinds built the same way held the truth on only 76-82 % of trips: the wind takes
     road-load errors a whole trip shares, which no within-trip variance sees. They get none.)
     """
     out = {}
-    lo_b, hi_b = term.bounds[0]
+    lo_b = term.bounds[0][0]
     for t, (i, v) in var.items():
         est, se = float(c[i]), float(np.sqrt(max(v, 0.0)))
-        out[trip_keys[t]] = [round(float(np.clip(est - 1.96 * se, lo_b, hi_b)), 1), round(float(np.clip(est + 1.96 * se, lo_b, hi_b)), 1)]
+        out[trip_keys[t]] = [round(float(np.clip(est - 1.96 * se, lo_b, hi[i])), 1), round(float(np.clip(est + 1.96 * se, lo_b, hi[i])), 1)]
     return {"payload_kg_by_trip": out}
 
 

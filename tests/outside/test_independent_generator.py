@@ -7,6 +7,7 @@ fleets do not. Each is generated, ingested, fitted and diagnosed once (about 30 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -97,3 +98,51 @@ def test_regen_caps_by_vehicle_beside_rotational_inertia(outside):
         assert spans[vid][0] <= cap_kw <= spans[vid][1], (vid, cap_kw, spans)
     factors = key["effect_parameters"]["rotational_inertia"]["factor_by_vehicle"].values()
     assert min(factors) - 0.01 <= by["rotational_inertia"].parameters["mass_factor"] <= max(factors) + 0.01
+
+
+def test_a_midibus_payload_above_two_tonnes_is_not_cut_at_the_bound(outside):
+    """Per-trip payloads up to 2400 kg on the 8.5 t midibus (300-900 kg on the cars and van). At a
+    flat 2000 kg bound the heaviest trip's interval ended at 2000 with the truth (2096 kg) above it;
+    a trip's payload is now bounded by 0.75 x its vehicle's mass where that is higher."""
+    d, key = outside("--seed", "108", "--effects", "payload_mass")
+    by = {f.effect: f for f in d.findings}
+    assert list(by) == ["payload_mass"], list(by)
+    est = by["payload_mass"].parameters["payload_kg_by_trip"]
+    ci = by["payload_mass"].intervals["payload_kg_by_trip"]
+    heavy = [t for t, tr in key["trips"].items() if tr["payload_kg"] > 2000 and t in ci]
+    assert heavy, "the seed must give a fitted bus trip above 2000 kg"
+    for t in heavy:
+        assert ci[t][0] <= key["trips"][t]["payload_kg"] <= ci[t][1], (t, ci[t], key["trips"][t]["payload_kg"])
+    assert max(est.values()) > 2000.0, est
+    bus = [t for t in ci if t.startswith("BUS")]
+    err = [abs(est[t] - key["trips"][t]["payload_kg"]) for t in bus]
+    assert np.median(err) < 400.0, err  # (a sixth of the largest payload; 320 kg on this seed)
+
+
+CURB_MASS_NOTE = "cannot tell it apart from a curb mass above the vehicle table's"
+
+
+def test_a_vehicle_table_whose_masses_are_5_pct_low_is_named_beside_the_inertia(outside):
+    """Nothing concealed; the vehicle table gives every curb mass 5 % low (true mass +5.3 %). The
+    acceleration part comes back as rotational inertia (1.05); a per-vehicle extra mass in the
+    rolling and acceleration terms predicts the held-out trips as well, and the inertia finding
+    now says so, with the extra mass per vehicle (before, it said nothing of the mass)."""
+    d, _ = outside("--seed", "105", "--table-error", "mass=-0.05")
+    by = {f.effect: f for f in d.findings}
+    assert "rotational_inertia" in by, list(by)
+    text = by["rotational_inertia"].explanation
+    assert CURB_MASS_NOTE in text, text
+    shares = {vid: float(x) for vid, x in re.findall(r"(\w+-\d+) \+(\d+\.\d) %", text.split(CURB_MASS_NOTE)[1])}
+    assert len(shares) == 4 and all(2.0 < x < 8.0 for x in shares.values()), shares
+    assert text.count("curb_mass_kg") == 1, text  # one note on the inertia, not two
+
+
+def test_real_rotational_inertia_is_not_read_as_a_curb_mass(outside):
+    """The control: inertia 1.04-1.07 concealed, the table's masses right. A per-vehicle extra mass
+    would raise the rolling power too, and predicts the held-out trips worse: no mass note."""
+    d, key = outside("--seed", "105", "--effects", "rotational_inertia")
+    by = {f.effect: f for f in d.findings}
+    assert list(by)[:1] == ["rotational_inertia"], list(by)
+    truth = key["effect_parameters"]["rotational_inertia"]["factor_by_vehicle"].values()
+    assert min(truth) - 0.01 < by["rotational_inertia"].parameters["mass_factor"] < max(truth) + 0.01
+    assert CURB_MASS_NOTE not in by["rotational_inertia"].explanation
