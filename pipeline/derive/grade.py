@@ -15,6 +15,11 @@ not turn its altitude noise into a hill. So:
    penalty is set so the spline's equivalent smoothing length is
    ``SMOOTH_LENGTH_M`` at the reference noise of 3 m, longer for noisier
    altitude and shorter for cleaner (as the square root of the noise);
+   where the noise is correlated from sample to sample, as GPS altitude
+   wanders, consecutive samples understate it and it reaches the grade at
+   longer wavelengths: its correlation is measured where the vehicle stands
+   (any change of altitude in one place is noise) and the noise is taken at
+   its white-equivalent level (``noise_correlation``);
 4. grade = 100 d(altitude)/d(distance) is the spline's derivative, bounded to
    what public roads allow, read back at every sample's distance (zero-speed
    samples take the grade of the place they stand);
@@ -42,6 +47,15 @@ NOISE_FLOOR_M = 1.0
 """Quantised or sample-and-hold altitude (integer metres, stair steps) shows no sample-to-sample
 noise at all; the floor keeps its steps from being read as hills."""
 MAX_BIN_WEIGHT = 3.0
+STANDSTILL_STEP_M = 0.1
+"""Consecutive samples closer than this are at one place (standing, or creeping at 10 Hz)."""
+CORRELATION_LAG_SAMPLES = 20
+"""Lag at which the standstill variogram stands in for the noise's variance (20 s at 1 Hz): an
+underestimate where the noise wanders longer, so the correction stays on the cautious side."""
+MIN_CORRELATION_PAIRS = 30
+MIN_CORRELATION = 0.5
+"""Below this the noise is taken as white: a white noise's estimate scatters up to 0.3 on trips
+with few stops (the project's fleets), and the correction is then small anyway."""
 MAX_GRADE_PCT = 25.0
 """Steeper than almost every public road (the steepest streets reach about 35 %)."""
 
@@ -52,7 +66,7 @@ class GradeResult:
     altitude_smooth_m: np.ndarray  # per sample
     elevation_gain_m: float
     elevation_loss_m: float
-    noise_m: float  # estimated altitude noise (sd)
+    noise_m: float  # estimated altitude noise (sd of consecutive samples' noise)
     n_bridged: int  # samples whose altitude was missing or removed and bridged
     available: bool  # False when there is no usable altitude (missing or constant)
     reason: str = ""  # why not available
@@ -73,7 +87,58 @@ def altitude_noise_m(distance_m: np.ndarray, altitude_m: np.ndarray) -> float:
     return float(max(1.4826 * np.median(np.abs(dz)) / np.sqrt(2.0), NOISE_FLOOR_M))
 
 
-def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray) -> GradeResult:
+def noise_correlation(distance_m: np.ndarray, altitude_m: np.ndarray, segment_id: np.ndarray | None = None) -> float | None:
+    """Lag-one correlation of the altitude noise, measured where the vehicle stands; None without enough standing.
+
+    At one place the road does not change, so the altitude's variogram over lags there is the
+    noise's: gamma(1) = s^2 (1 - rho) for consecutive samples, and gamma at ``CORRELATION_LAG_SAMPLES``
+    stands in for s^2. White noise gives rho = 0; GPS altitude that wanders over tens of seconds
+    (an outside fleet: correlation time 12 s, 2-4 m) gives 0.7-0.95.
+
+    >>> rng = np.random.default_rng(0)
+    >>> d = np.repeat(np.arange(20) * 100.0, 40)  # 20 stops of 40 samples
+    >>> round(noise_correlation(d, rng.normal(0, 3, d.size)), 1)  # white
+    0.1
+    >>> z = np.zeros(d.size)  # AR(1), correlation 0.92 (12 s at 1 Hz)
+    >>> for i in range(1, d.size): z[i] = 0.92 * z[i - 1] + rng.normal(0, 1.2)
+    >>> round(noise_correlation(d, z), 1)
+    0.9
+    """
+    d = np.asarray(distance_m, float)
+    z = np.asarray(altitude_m, float)
+    moved = np.concatenate(([True], ~(np.abs(np.diff(d)) < STANDSTILL_STEP_M)))
+    if segment_id is not None:
+        moved |= np.concatenate(([True], np.diff(np.asarray(segment_id)) != 0))
+    place = np.cumsum(moved)
+
+    def gamma(k: int) -> tuple[float, int]:
+        if d.size <= k:
+            return float("nan"), 0
+        ok = (place[k:] == place[:-k]) & np.isfinite(z[k:]) & np.isfinite(z[:-k])
+        n = int(ok.sum())
+        return (float(np.mean((z[k:][ok] - z[:-k][ok]) ** 2) / 2.0) if n else float("nan")), n
+
+    g1, n1 = gamma(1)
+    gk, nk = gamma(CORRELATION_LAG_SAMPLES)
+    if n1 < MIN_CORRELATION_PAIRS or nk < MIN_CORRELATION_PAIRS // 3 or not gk > 0:
+        return None
+    return float(np.clip(1.0 - g1 / gk, 0.0, 0.98))
+
+
+def white_equivalent_factor(rho: float | None) -> float:
+    """Factor on the consecutive-sample noise sd that gives the white noise of the same long-wavelength power.
+
+    For noise with lag-one correlation rho (AR(1)), consecutive samples see s sqrt(1 - rho) and the
+    long-run variance is s^2 (1 + rho) / (1 - rho): together sqrt(1 + rho) / (1 - rho). 1 for
+    white noise or none measured. (On the outside fleet, grade RMSE 2.6 -> 1.3 %, median trip;
+    the project's white-noise fleets measure no correlation and are unchanged.)
+    """
+    if rho is None or rho < MIN_CORRELATION:
+        return 1.0
+    return float(np.sqrt(1.0 + rho) / (1.0 - rho))
+
+
+def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_factor: float = 1.0) -> GradeResult:
     """Per-sample grade [%] and smoothed altitude [m] from altitude [m] over distance [m].
 
     Needs ``distance_m`` non-decreasing. ``altitude_m`` may contain NaN
@@ -113,6 +178,7 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray) -> Grade
     w = np.minimum(counts[have], MAX_BIN_WEIGHT).astype(float)
 
     noise = altitude_noise_m(d, z)
+    smooth_noise = noise * noise_factor  # (see white_equivalent_factor)
     if x.size < 5:
         slope = np.polyfit(x, y, 1)[0] if x.size >= 2 else 0.0
         z_s = np.polyval(np.polyfit(x, y, 1), d) if x.size >= 2 else np.full(n, y.mean())
@@ -121,7 +187,7 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray) -> Grade
         density = w.sum() / max(x[-1] - x[0], GRID_STEP_M)  # weight per metre
         # Penalty lam ~ L^4 * density / 3 gives an equivalent kernel of about L metres;
         # noise enters squared (variance), so L grows as sqrt(noise).
-        lam = SMOOTH_LENGTH_M**4 * density * (noise / REFERENCE_NOISE_M) ** 2 / 3.0
+        lam = SMOOTH_LENGTH_M**4 * density * (smooth_noise / REFERENCE_NOISE_M) ** 2 / 3.0
         spline = smoothing_spline(x, y, w, lam)
         z_s = spline(d)
         g = np.clip(100.0 * spline.derivative()(d), -MAX_GRADE_PCT, MAX_GRADE_PCT)
@@ -143,12 +209,14 @@ def grade_by_segment(distance_m: np.ndarray, altitude_m: np.ndarray, segment_id:
     elevation gain or loss, because the road climbed or fell there too.
     """
     seg = np.asarray(segment_id)
+    # the noise's correlation is the logger's, not the segment's: measured once over the trip
+    factor = white_equivalent_factor(noise_correlation(distance_m, altitude_m, seg))
     bounds = np.flatnonzero(np.diff(seg)) + 1
     starts = np.concatenate(([0], bounds))
     stops = np.concatenate((bounds, [seg.size]))
     if starts.size == 1:
-        return grade_from_altitude(distance_m, altitude_m)
-    parts = [grade_from_altitude(distance_m[a:b], altitude_m[a:b]) for a, b in zip(starts, stops, strict=True)]
+        return grade_from_altitude(distance_m, altitude_m, factor)
+    parts = [grade_from_altitude(distance_m[a:b], altitude_m[a:b], factor) for a, b in zip(starts, stops, strict=True)]
     usable = [p for p in parts if p.available]
     if not usable:
         return GradeResult(

@@ -74,6 +74,9 @@ ABSORBED_TEXT = {
 # A term fitted per vehicle must explain with its fleet-wide form at least this share of what its
 # per-vehicle form adds (see the forward search)
 PER_VEHICLE_SHARED_FACTOR = 0.5
+# Two confusable candidates the power fit cannot tell apart: the second goes first where its
+# held-out trip-energy MAPE is lower by more than this (points of MAPE)
+TIE_MAPE_MARGIN_PCT = 0.05
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
 NEAR_MISS_FEW_TRIPS = 10
@@ -731,8 +734,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             energy_rejected[r[0].effect] = (r, m_before["trip_energy_mape_pct"], m_after["trip_energy_mape_pct"])
         if not eligible:
             break
+        told_apart = _confusable_told_apart(eligible, current, blocks, n_trips, judged_against, metrics)
         term, th, grp, after, gain, gain_null, pval = eligible[0]
-        alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
+        alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain and r[0].effect not in told_apart]
         apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
         # the thresholds accepted before are re-profiled beside the new finding, so that the next
@@ -1443,6 +1447,48 @@ def _constant_aux(groups, coefs, aux_col: dict) -> dict:
     if not refit:
         return {}
     return {"constant_aux_power_w_refit": float(np.mean(list(refit.values()))), "constant_aux_power_w_refit_by_vehicle": refit}
+
+
+def _confusable_told_apart(eligible: list, current: list, blocks, n_trips: int, judged_against, metrics) -> set[str]:
+    """Between the round's first candidate and a confusable rival that explains almost as much, let
+    the joint fit decide; returns the rivals it told apart (``eligible`` is reordered in place).
+
+    Fitted together, each of two confusable terms keeps only what the other cannot take: a
+    heater runs at a standstill, where a cold rolling loss does not, and a rolling loss scales
+    with speed, where a heater does not. The one whose own share beside the other is larger by
+    the selection's margin goes first; where neither's is, the data cannot tell them apart (the
+    finding says so) and the lower held-out trip-energy MAPE goes first. (An outside van fleet with cold rolling resistance and 2-4 m of wandering
+    GPS altitude: heater 0.94 %, rolling_temperature 0.92 % of held-out gain alone, and the
+    heater, first by 0.02 %, took its place.)
+    """
+    if not eligible or eligible[0][0].per_trip:
+        return set()
+    top = eligible[0]
+    for r in eligible[1:]:
+        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or not r[4] > 0.85 * top[4]:
+            continue
+        scheme, _ = judged_against(top[0])
+        if judged_against(r[0])[0] != scheme:
+            continue
+        both = sel.score([*current, top[2], r[2]], blocks, scheme, n_trips)
+        own_top = sel.gain_pct(r[3], both)  # what the first adds beside the rival
+        own_rival = sel.gain_pct(top[3], both)
+        log.info("%s vs %s fitted together: own share %.2f %% vs %.2f %%; trip MAPE %.2f / %.2f / both %.2f", top[0].effect, r[0].effect, own_top, own_rival, metrics(top[3].pred)["trip_energy_mape_pct"], metrics(r[3].pred)["trip_energy_mape_pct"], metrics(both.pred)["trip_energy_mape_pct"])
+        if own_rival > own_top + sel.MIN_MARGIN_PCT:
+            eligible.remove(r)
+            eligible.insert(0, r)
+            return {top[0].effect}
+        if own_top > own_rival + sel.MIN_MARGIN_PCT:
+            return {r[0].effect}
+        # Neither's own share passes the margin: the power fit cannot tell them apart, and the
+        # trip energies, which the rank goes by, decide which is named first (the F03 fleet above:
+        # held-out trip MAPE 1.94 % with the heater, 1.81 % with the rolling loss); the finding
+        # still says the data cannot tell them apart.
+        if metrics(r[3].pred)["trip_energy_mape_pct"] < metrics(top[3].pred)["trip_energy_mape_pct"] - TIE_MAPE_MARGIN_PCT:
+            eligible.remove(r)
+            eligible.insert(0, r)
+        return set()
+    return set()
 
 
 def _note_curb_mass_alternative(finding, inertia_group, current: list, st: State, blocks, block_cols, sc_now, n_trips: int, bveh: np.ndarray) -> bool:

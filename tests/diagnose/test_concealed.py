@@ -405,8 +405,10 @@ def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     by = {f.effect: f for f in d.findings}
     assert {"powertrain_loss", "rotational_inertia"} <= set(by), list(by)
     assert by["rotational_inertia"].parameters["mass_factor"] == pytest.approx(1.06, abs=0.02)
-    for name in ("powertrain_loss", "rotational_inertia"):
-        assert "signature of a curb mass about 6 % above the vehicle table's" in by[name].explanation, by[name].explanation
+    assert "signature of a curb mass about 6 % above the vehicle table's" in by["powertrain_loss"].explanation, by["powertrain_loss"].explanation
+    # the inertia's own test against a per-vehicle extra mass says it, with the vehicles' shares
+    text = by["rotational_inertia"].explanation
+    assert "cannot tell it apart from a curb mass above the vehicle table's" in text and text.count("curb_mass_kg") == 1, text
 
 
 def test_an_auxiliary_power_too_low_in_the_table_is_named_as_such(tmp_path):
