@@ -96,13 +96,20 @@ def markdown_summary(d) -> str:
             "",
             f"- where: {x.where}; "
             + (f"most on {', '.join(x.trips[:5]) or 'all trips'}" if x.effect == "unexplained" else f"the samples where it acts hold {x.share_pct:.0f} % of the residual energy, most on {', '.join(x.trips[:5]) or 'all trips'}"),
-            f"- parameters (95 % interval): {_parameter_text(x.parameters, x.intervals)}",
+            f"- parameters{' (95 % interval)' if x.intervals else ' (no interval: see the explanation)' if x.effect == 'wind' else ''}: {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
             f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
             "",
         ]
     if d.findings:
         lines.append(f"With every finding: MAPE {f['trip_energy_mape_pct']:.2f} %, power RMSE {f['power_rmse_w']:.0f} W (held out).")
+        per_trip = [x.effect for x in d.findings if x.effect in ("payload_mass", "wind")]
+        if per_trip:
+            lines.append(
+                f"({' and '.join(per_trip)} differ by trip: for the held-out figures and `trip_predictions`, each trip's value is estimated on alternate "
+                "minutes of the trip and predicts the other minutes, so a trip's own estimate never predicts the samples it was fitted on; "
+                "a trip without battery data gets its vehicle's mean.)"
+            )
         if d.near_misses:
             lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)

@@ -66,8 +66,8 @@ ABSORBED_TEXT = {
     ("payload_mass", "rotational_inertia"): (
         "the share of payload common to all of a vehicle's trips is also what {alt} would give in acceleration (a mass factor "
         "the same in every trip; payload differs from it only by its smaller rolling part), and this fit does not separate them: "
-        "beside the payloads an inertia term has nothing left to add, whether or not the car has one (with a mass factor of 1.04 "
-        "concealed beside payloads, they came out 55-85 kg high), so read the per-trip differences as payload and their common "
+        "beside the payloads an inertia term has nothing left to add, whether or not the vehicle has one (a mass factor of a few % "
+        "would show as every trip's payload that much high), so read the per-trip differences as payload and their common "
         "level as payload or inertia"
     ),
 }
@@ -1338,9 +1338,9 @@ def _unidentified_parameters(term, th, names: list[str]) -> list[str]:
         heat_c, cool_c = th
         out = []
         if "heating_w_per_k" in names:
-            out += ["heating_w_per_k", "aux_power_w_at_0c"] + (["aux_power_w_at_20c"] if heat_c > 20.0 else [])
+            out += ["heating_w_per_k", "aux_power_w_at_0c", "total_aux_power_w_at_0c"] + (["aux_power_w_at_20c", "total_aux_power_w_at_20c"] if heat_c > 20.0 else [])
         if "cooling_w_per_k" in names:
-            out += ["cooling_w_per_k", "aux_power_w_at_30c"] + (["aux_power_w_at_20c"] if cool_c < 20.0 else [])
+            out += ["cooling_w_per_k", "aux_power_w_at_30c"] + (["aux_power_w_at_20c", "total_aux_power_w_at_20c"] if cool_c < 20.0 else [])
         return list(dict.fromkeys(out))
     return []
 
