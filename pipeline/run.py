@@ -85,6 +85,7 @@ class RunSummary:
     files_removed: int = 0  # read by an earlier run, gone from the folder now
     files_unread: int = 0  # with no log found: files in the folder that no reader of this --source reads
     messages: list[str] = field(default_factory=list)
+    off_rate_trips: list[tuple[str, float]] = field(default_factory=list)  # (trip key, Hz) outside the contract's rates
 
     @property
     def exit_code(self) -> int:
@@ -108,6 +109,8 @@ class RunSummary:
         for t in fr.trips:
             setattr(self, f"trips_{t.status}", getattr(self, f"trips_{t.status}") + 1)
             self.samples_repaired += sum(e.n_samples for e in t.events if e.action == "repaired")
+            if any(e.rule == "sample_rate_outside_contract" for e in t.events) and t.summary:
+                self.off_rate_trips.append((f"{t.vehicle_id}/{t.trip_id}", float(t.summary.get("sample_rate_hz") or float("nan"))))
 
 
 def _reader(source: str):
@@ -461,6 +464,13 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
     if s.files_still_quarantined:
         lines.append(f"  still   {_n(s.files_still_quarantined, 'file')} quarantined by an earlier run and unchanged since (fix or remove {'it' if s.files_still_quarantined == 1 else 'them'})")
     lines += [f"  note: {m}" for m in s.messages]
+    if s.off_rate_trips:
+        rates = sorted({f"{hz:.2f} Hz" for _, hz in s.off_rate_trips})
+        first = ", ".join(k for k, _ in s.off_rate_trips[:3]) + (", ..." if len(s.off_rate_trips) > 3 else "")
+        lines.append(
+            f"  note: {_n(len(s.off_rate_trips), 'trip')} logged outside the contract's 1-10 Hz ({', '.join(rates[:3])}: {first}); stored, "
+            "with the rule sample_rate_outside_contract in cleaning_events"
+        )
     if s.files_still_quarantined:
         lines.append(f"  see: evpipe sql --db {db_path} \"select source_file, last_run_id from source_files where status = 'quarantined'\"")
     if s.files_quarantined or s.trips_rejected:

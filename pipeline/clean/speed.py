@@ -118,7 +118,7 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
     repaired = filled.copy()
     v = np.where(np.isfinite(v), v, 0.0)
     if n_invalid:
-        events.append(CleaningEvent("speed_invalid", "repaired", n_invalid, f"speed missing, negative or above {MAX_SPEED_KMH:.0f} km/h; interpolated"))
+        events.append(CleaningEvent("speed_invalid", "repaired", n_invalid, f"speed not finite, negative or above {MAX_SPEED_KMH:.0f} km/h; interpolated (rows with no speed at all are dropped by the reader as bad_row)"))
     if n_spike:
         events.append(
             CleaningEvent(

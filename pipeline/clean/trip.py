@@ -37,6 +37,8 @@ class TripRejected(Exception):
 
 
 MIN_SAMPLES = 10
+CONTRACT_RATE_HZ = (1.0, 10.0)
+"""The sampling rates the trip-log contract names (``../shared/spec/trip_log_format.md``)."""
 
 
 MEASURED = (
@@ -77,6 +79,15 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     segment_id, ev, _ = timestamps.segment_gaps(t_s, period)
     events += ev
     rate_hz = 1.0 / period
+    if not CONTRACT_RATE_HZ[0] * 0.9 <= rate_hz <= CONTRACT_RATE_HZ[1] * 1.1:
+        # kept, not rejected: the physics holds at any rate, but the contract's checks were made for 1-10 Hz
+        events.append(
+            CleaningEvent(
+                "sample_rate_outside_contract", "flagged", trip.height,
+                f"logged at {rate_hz:.2f} Hz, outside the contract's {CONTRACT_RATE_HZ[0]:g}-{CONTRACT_RATE_HZ[1]:g} Hz: "
+                + ("speed is not low-pass filtered, and accelerations and braking peaks are seen coarsely" if rate_hz < 1 else "kept at its rate"),
+            )
+        )
 
     v_kmh, v_repaired, ev = speed.repair_speed(_col("speed_kmh"), t_s, period)
     events += ev

@@ -257,3 +257,16 @@ def test_timestamp_jitter_does_not_become_acceleration_noise():
     inner = slice(100, n - 100)
     err = f["accel_mps2"].to_numpy()[inner] - a_true[inner]
     assert np.std(err) < 0.01, np.std(err)  # m/s^2; against the raw times: 0.03
+
+
+@pytest.mark.parametrize(("rate_hz", "flagged"), [(0.5, True), (1.0, False), (10.0, False), (20.0, True)])
+def test_a_rate_outside_the_contracts_1_to_10_hz_is_flagged_not_rejected(rate_hz, flagged):
+    """The contract names 1-10 Hz. A 0.5 Hz log is kept (the physics holds at any rate), but the
+    trip says it was logged off the contract, so a reader of cleaning_events (and the ingest
+    summary) knows its accelerations and braking peaks were seen coarsely."""
+    cleaned = clean_trip(make_trip(int(600 * rate_hz), rate_hz))
+    events = {e.rule: e for e in cleaned.events}
+    assert ("sample_rate_outside_contract" in events) is flagged, list(events)
+    if flagged:
+        assert f"{rate_hz:.2f} Hz" in events["sample_rate_outside_contract"].detail
+        assert events["sample_rate_outside_contract"].action == "flagged"

@@ -317,3 +317,18 @@ def test_one_trip_in_two_files_of_a_run_is_reported(tmp_path):
     msgs = dict(q(db, "select regexp_extract(source_file, '[^/]+$'), message from ingested_files"))
     assert "trip_in_two_files: v0/t0 also in" in msgs["b.parquet"] and "a.parquet" in msgs["b.parquet"]
     assert q(db, "select regexp_extract(source_file, '[^/]+$') from trips") == [("b.parquet",)]
+
+
+def test_a_trip_logged_below_1_hz_is_stored_and_named_in_the_summary(tmp_path):
+    """One 0.5 Hz trip beside a 1 Hz one: both stored; the summary names the slow one and its
+    rate, and cleaning_events holds its sample_rate_outside_contract flag."""
+    root = tmp_path / "logs"
+    root.mkdir()
+    make_trip(300, 0.5, vehicle_id="v1", trip_id="slow").write_parquet(root / "slow.parquet")
+    make_trip(300, 1.0, vehicle_id="v1", trip_id="normal").write_parquet(root / "normal.parquet")
+    db = tmp_path / "f.duckdb"
+    summary = run.ingest(root, db, progress=False)
+    assert summary.trips_new == 2
+    text = run.format_summary(summary, db)
+    assert "1 trip logged outside the contract's 1-10 Hz (0.50 Hz: v1/slow)" in text, text
+    assert q(db, "select vehicle_id, trip_id from cleaning_events where rule = 'sample_rate_outside_contract'") == [("v1", "slow")]
