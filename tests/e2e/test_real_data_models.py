@@ -20,7 +20,7 @@ pytestmark = pytest.mark.real_data
 # adapter, folder, recorded held-out MAPE of physics_residual [%], of baseline [%], recorded max abs error of physics_residual [%]
 RECORDED = [
     ("bmw-i3-tum", "bmw_i3_tum", 2.4, 19.2, 5.0),
-    ("motives-gecr", "motives_lab_gecr", 4.7, 6.4, 22.2),  # 4.05 before block features skipped missing values
+    ("motives-gecr", "motives_lab_gecr", 4.3, 4.8, 10.1),  # 4.7 / 6.4 / 22.2 before the grade allowed for wandering GPS altitude
     ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 19.6, 22.3, 51.8),
 ]
 MARGIN_PCT = 2.0
