@@ -465,10 +465,11 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
         lines.append(f"  still   {_n(s.files_still_quarantined, 'file')} quarantined by an earlier run and unchanged since (fix or remove {'it' if s.files_still_quarantined == 1 else 'them'})")
     lines += [f"  note: {m}" for m in s.messages]
     if s.off_rate_trips:
-        rates = sorted({f"{hz:.2f} Hz" for _, hz in s.off_rate_trips})
+        distinct = sorted({round(hz, 2) for _, hz in s.off_rate_trips})
+        rates = [f"{hz:.2f} Hz" for hz in distinct[:3]] + (["..."] if len(distinct) > 3 else [])
         first = ", ".join(k for k, _ in s.off_rate_trips[:3]) + (", ..." if len(s.off_rate_trips) > 3 else "")
         lines.append(
-            f"  note: {_n(len(s.off_rate_trips), 'trip')} logged outside the contract's 1-10 Hz ({', '.join(rates[:3])}: {first}); stored, "
+            f"  note: {_n(len(s.off_rate_trips), 'trip')} logged outside the contract's 1-10 Hz ({', '.join(rates)}: {first}); stored, "
             "with the rule sample_rate_outside_contract in cleaning_events"
         )
     if s.files_still_quarantined:

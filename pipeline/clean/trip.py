@@ -85,7 +85,10 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
             CleaningEvent(
                 "sample_rate_outside_contract", "flagged", trip.height,
                 f"logged at {rate_hz:.2f} Hz, outside the contract's {CONTRACT_RATE_HZ[0]:g}-{CONTRACT_RATE_HZ[1]:g} Hz: "
-                + ("speed is not low-pass filtered, and accelerations and braking peaks are seen coarsely" if rate_hz < 1 else "kept at its rate"),
+                + (
+                    "speed is not low-pass filtered, and accelerations and braking peaks are seen coarsely" if rate_hz < speed.FILTER_FROM_HZ
+                    else "accelerations and braking peaks are seen coarsely" if rate_hz < 1 else "kept at its rate"
+                ),
             )
         )
 

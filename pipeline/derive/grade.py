@@ -53,6 +53,14 @@ CORRELATION_LAG_SAMPLES = 20
 """Lag at which the standstill variogram stands in for the noise's variance (20 s at 1 Hz): an
 underestimate where the noise wanders longer, so the correction stays on the cautious side."""
 MIN_CORRELATION_PAIRS = 30
+MIN_CORRELATION_STOPS = 2
+"""Places the lag pairs must come from unless one stop gives ``MIN_CORRELATION_PAIRS`` of them: one
+short stop's 10 pairs gave white noise rho >= 0.5 on 2.5 % of trips (a review)."""
+MAX_WHITE_EQUIVALENT_FACTOR = 8.0
+"""At most this much more noise than consecutive samples show (rho 0.89): altitude held between
+updates at a standstill reads as correlated too, and unbounded (70 at rho 0.98) it flattened a
+receiver's real 6.7 % slope to 3.8 % (a review); the outside fleet's 12 s noise loses 1.34 -> 1.38 %
+of grade RMSE to the bound."""
 MIN_CORRELATION = 0.5
 """Below this the noise is taken as white: a white noise's estimate scatters up to 0.3 on trips
 with few stops (the project's fleets), and the correction is then small anyway."""
@@ -111,16 +119,21 @@ def noise_correlation(distance_m: np.ndarray, altitude_m: np.ndarray, segment_id
         moved |= np.concatenate(([True], np.diff(np.asarray(segment_id)) != 0))
     place = np.cumsum(moved)
 
-    def gamma(k: int) -> tuple[float, int]:
+    def gamma(k: int) -> tuple[float, int, int]:
+        """Semivariogram at lag ``k`` within places, its pairs and the places they come from."""
         if d.size <= k:
-            return float("nan"), 0
+            return float("nan"), 0, 0
         ok = (place[k:] == place[:-k]) & np.isfinite(z[k:]) & np.isfinite(z[:-k])
         n = int(ok.sum())
-        return (float(np.mean((z[k:][ok] - z[:-k][ok]) ** 2) / 2.0) if n else float("nan")), n
+        if not n:
+            return float("nan"), 0, 0
+        return float(np.mean((z[k:][ok] - z[:-k][ok]) ** 2) / 2.0), n, int(np.unique(place[k:][ok]).size)
 
-    g1, n1 = gamma(1)
-    gk, nk = gamma(CORRELATION_LAG_SAMPLES)
-    if n1 < MIN_CORRELATION_PAIRS or nk < MIN_CORRELATION_PAIRS // 3 or not gk > 0:
+    g1, n1, _ = gamma(1)
+    gk, nk, stops = gamma(CORRELATION_LAG_SAMPLES)
+    # lag pairs: 10 from two places or more, or 30 from one long stop
+    enough = nk >= MIN_CORRELATION_PAIRS or (nk >= MIN_CORRELATION_PAIRS // 3 and stops >= MIN_CORRELATION_STOPS)
+    if n1 < MIN_CORRELATION_PAIRS or not enough or not gk > 0:
         return None
     return float(np.clip(1.0 - g1 / gk, 0.0, 0.98))
 
@@ -129,13 +142,14 @@ def white_equivalent_factor(rho: float | None) -> float:
     """Factor on the consecutive-sample noise sd that gives the white noise of the same long-wavelength power.
 
     For noise with lag-one correlation rho (AR(1)), consecutive samples see s sqrt(1 - rho) and the
-    long-run variance is s^2 (1 + rho) / (1 - rho): together sqrt(1 + rho) / (1 - rho). 1 for
-    white noise or none measured. (On the outside fleet, grade RMSE 2.6 -> 1.3 %, median trip;
+    long-run variance is s^2 (1 + rho) / (1 - rho): together sqrt(1 + rho) / (1 - rho), at most
+    ``MAX_WHITE_EQUIVALENT_FACTOR``. 1 for white noise or none measured. The price: hills shorter
+    than the longer smoothing (150 m) come out flatter. (On the outside fleet, grade RMSE 2.6 -> 1.3 %, median trip;
     the project's white-noise fleets measure no correlation and are unchanged.)
     """
     if rho is None or rho < MIN_CORRELATION:
         return 1.0
-    return float(np.sqrt(1.0 + rho) / (1.0 - rho))
+    return float(min(np.sqrt(1.0 + rho) / (1.0 - rho), MAX_WHITE_EQUIVALENT_FACTOR))
 
 
 def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_factor: float = 1.0) -> GradeResult:

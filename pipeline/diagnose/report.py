@@ -108,7 +108,10 @@ def markdown_summary(d) -> str:
             lines.append(
                 f"({' and '.join(per_trip)} differ by trip: for the held-out figures and `trip_predictions`, each trip's value is estimated on alternate "
                 "minutes of the trip and predicts the other minutes, so a trip's own estimate never predicts the samples it was fitted on; "
-                "a trip without battery data gets its vehicle's mean.)"
+                + ("a trip without battery data gets its vehicle's mean payload" if "payload_mass" in per_trip else "")
+                + (" and " if len(per_trip) == 2 else "")
+                + ("a trip without battery data gets the fleet's mean headwind" if "wind" in per_trip else "")
+                + ".)"
             )
         if d.near_misses:
             lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]

@@ -401,9 +401,6 @@ TERMS: tuple[Term, ...] = (
             "heating_w_per_k": c["heating_w_per_k"], "cooling_w_per_k": c["cooling_w_per_k"],
             "heating_below_c": th[0], "cooling_above_c": th[1],
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
-            # the whole auxiliary draw, for those who read aux_power_w_at_* as that: the constant load plus the climate load
-            "total_aux_power_w_at_0c": ctx.get("aux_w", float("nan")) + _aux_w(c, th, 0.0),
-            "total_aux_power_w_at_20c": ctx.get("aux_w", float("nan")) + _aux_w(c, th, 20.0),
             "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),
         },
         vehicle_specific=True,

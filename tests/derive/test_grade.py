@@ -66,3 +66,63 @@ def test_gap_does_not_make_a_cliff():
     r = grade_by_segment(d, z, seg)
     assert np.allclose(r.grade_pct, 2.0, atol=0.1)
     assert r.elevation_gain_m == pytest.approx(2 * 0.02 * d1[-1] + 40, rel=0.02)
+
+
+def _route_with_stops(rng, noise, n_stops=8, stop_s=40, leg_m=1500.0, v=10.0):
+    """1 Hz: legs at 10 m/s between stops of ``stop_s`` s; hills of 1-2.5 km (grades to 6 %); altitude + ``noise(n)``."""
+    d_parts, pos = [], 0.0
+    for _ in range(n_stops):
+        d_parts.append(pos + np.arange(0.0, leg_m, v))
+        pos += leg_m
+        d_parts.append(np.full(stop_s, pos))
+    d = np.concatenate(d_parts)
+    true_z = 200 + 15 * np.sin(d / 400.0) + 4 * np.sin(d / 170.0)
+    true_grade = 100 * (15 / 400.0 * np.cos(d / 400.0) + 4 / 170.0 * np.cos(d / 170.0))
+    return d, true_z + noise(d.size), true_grade
+
+
+def _ou(rng, n, tau_s=12.0, sd=3.0):
+    a = np.exp(-1.0 / tau_s)
+    x = np.zeros(n)
+    e = rng.normal(0.0, sd * np.sqrt(1 - a * a), n)
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    return x
+
+
+def test_wandering_gps_altitude_is_measured_at_stops_and_smoothed_harder():
+    """GPS altitude that wanders (12 s correlation, 3 m) shows a third of its noise between
+    consecutive samples; at the stops it shows its correlation, and the grade is smoothed at the
+    noise's white-equivalent level: its error falls well below what the consecutive-sample
+    estimate alone gives. White noise of the same size measures no correlation and keeps it."""
+    from pipeline.derive.grade import grade_by_segment, noise_correlation, white_equivalent_factor
+
+    rng = np.random.default_rng(3)
+    d, z, g_true = _route_with_stops(rng, lambda n: _ou(rng, n))
+    seg = np.zeros(d.size, int)
+    moving = np.concatenate(([True], np.diff(d) > 0))
+    rho = noise_correlation(d, z, seg)
+    assert rho > 0.8
+    with_fix = grade_by_segment(d, z, seg).grade_pct
+    without = grade_from_altitude(d, z).grade_pct  # (the same spline, no correlation measured)
+    rmse = lambda g: float(np.sqrt(np.mean((g - g_true)[moving] ** 2)))  # noqa: E731
+    assert rmse(with_fix) < 0.7 * rmse(without), (rmse(with_fix), rmse(without))
+
+    d, z, _ = _route_with_stops(rng, lambda n: rng.normal(0.0, 3.0, n))
+    assert white_equivalent_factor(noise_correlation(d, z, seg)) == 1.0
+
+
+def test_one_short_stop_measures_no_correlation_and_the_factor_is_bounded():
+    """Ten lag pairs of one 31-sample stop are no measurement (white noise read 0.5 or more on
+    2.5 % of trips); and however correlated, the noise is raised at most eightfold."""
+    from pipeline.derive.grade import (
+        MAX_WHITE_EQUIVALENT_FACTOR,
+        noise_correlation,
+        white_equivalent_factor,
+    )
+
+    rng = np.random.default_rng(0)
+    d = np.concatenate([np.arange(100) * 10.0, np.full(31, 1000.0), 1000 + np.arange(1, 100) * 10.0])
+    assert noise_correlation(d, rng.normal(0, 3, d.size)) is None
+    assert white_equivalent_factor(0.98) == MAX_WHITE_EQUIVALENT_FACTOR
+    assert white_equivalent_factor(0.4) == 1.0 and white_equivalent_factor(None) == 1.0

@@ -483,7 +483,7 @@ def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing
     term = TERM_BY_EFFECT["auxiliary_load"]
     th = (14.0, 22.0)
     unknown = _unidentified_parameters(term, th, ["heating_w_per_k"])
-    assert set(unknown) == {"heating_w_per_k", "aux_power_w_at_0c", "total_aux_power_w_at_0c"}
+    assert set(unknown) == {"heating_w_per_k", "aux_power_w_at_0c"}
     assert _unidentified_thresholds(term, unknown) == ["heating_below_c"]
     p = term.parameters({"heating_w_per_k": 0.0, "cooling_w_per_k": 80.0}, th, {"aux_w": 500.0, "aux_w_by_vehicle": {}})
     p.update(dict.fromkeys([*unknown, "heating_below_c"]))
