@@ -75,7 +75,7 @@ ABSORBED_TEXT = {
 # per-vehicle form adds (see the forward search)
 PER_VEHICLE_SHARED_FACTOR = 0.5
 # Two confusable candidates the power fit cannot tell apart: the second goes first where its
-# held-out trip-energy MAPE is lower by more than this (points of MAPE)
+# held-out trip-energy MAPE is lower by more than this (points of MAPE; see _confusable_tie)
 TIE_MAPE_MARGIN_PCT = 0.05
 # A candidate that beats its null on this few trips is listed as a near miss whatever its p:
 # more trips could decide it (the BMW i3's 7 trips: a heater at p 0.055).
@@ -714,7 +714,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         p_best = min(r[6] for r in eligible)
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         # (before the pinned-heater and energy rules below, which may still move the pair's winner back)
-        told_apart = _confusable_told_apart(eligible, current, blocks, n_trips, judged_against, metrics, EVIDENCE_FACTOR * p_best)
+        _confusable_tie(eligible, judged_against, metrics, EVIDENCE_FACTOR * p_best)
         # A cabin heated up to the warmest onset searched is no heater: HVAC at 22-24 degC ambient is
         # small, and a heating "load" that grows linearly all the way up there is a constant or a cold
         # loss standing in (an outside fleet's per-vehicle idle losses and cold rolling resistance: a
@@ -737,10 +737,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not eligible:
             break
         term, th, grp, after, gain, gain_null, pval = eligible[0]
-        alternatives = [
-            r[0].effect for r in eligible[1:]
-            if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain and frozenset({term.effect, r[0].effect}) not in told_apart
-        ]
+        alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
         apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
         # the thresholds accepted before are re-profiled beside the new finding, so that the next
@@ -1480,48 +1477,33 @@ def _add_total_aux(params: dict, intervals: dict) -> None:
             params[f"{name}_by_vehicle"] = {vid: float(const_by[vid] + w) for vid, w in per.items() if vid in const_by and w is not None}
 
 
-def _confusable_told_apart(eligible: list, current: list, blocks, n_trips: int, judged_against, metrics, p_tier: float) -> set[frozenset]:
-    """Between the round's first candidate and a confusable rival that explains almost as much (and
-    whose evidence is as strong: p within ``p_tier``), let the joint fit decide; returns the pairs it
-    told apart (``eligible`` is reordered in place).
+def _confusable_tie(eligible: list, judged_against, metrics, p_tier: float) -> None:
+    """Between the round's first candidate and a confusable rival that the power fit cannot tell from
+    it, name first the one with the lower held-out trip-energy MAPE (``eligible`` is reordered in place).
 
-    Fitted together, each of two confusable terms keeps only what the other cannot take: a
-    heater runs at a standstill, where a cold rolling loss does not, and a rolling loss scales
-    with speed, where a heater does not. The one whose own share beside the other is larger by
-    the selection's margin goes first; where neither's is, the data cannot tell them apart (the
-    finding says so) and the lower held-out trip-energy MAPE goes first. (An outside van fleet with cold rolling resistance and 2-4 m of wandering
-    GPS altitude: heater 0.94 %, rolling_temperature 0.92 % of held-out gain alone, and the
-    heater, first by 0.02 %, took its place.)
+    "Cannot tell": the same held-out scheme, evidence as strong (p within ``p_tier``) and held-out
+    gains within the selection's margin of each other. (Fitted together, each keeps only what the
+    other cannot take, and the own shares differ exactly as the gains alone do, so the joint fit
+    adds nothing to this.) The rank goes by trip energies; the finding still says the two cannot be
+    told apart. An outside van fleet with cold rolling resistance and 2-4 m of wandering GPS
+    altitude: heater 0.94 % and rolling_temperature 0.92 % of held-out gain, trip MAPE 1.94 % with
+    the heater, 1.81 % with the rolling loss; the heater, first by 0.02 %, had taken its place.
     """
     if not eligible or eligible[0][0].per_trip:
-        return set()
+        return
     top = eligible[0]
+    scheme = judged_against(top[0])[0]
     for r in eligible[1:]:
-        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or not r[4] > 0.85 * top[4] or r[6] > p_tier:
+        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or r[6] > p_tier or judged_against(r[0])[0] != scheme:
             continue
-        scheme, _ = judged_against(top[0])
-        if judged_against(r[0])[0] != scheme:
-            continue
-        both = sel.score([*current, top[2], r[2]], blocks, scheme, n_trips)
-        own_top = sel.gain_pct(r[3], both)  # what the first adds beside the rival
-        own_rival = sel.gain_pct(top[3], both)
-        log.info("%s vs %s fitted together: own share %.2f %% vs %.2f %%; trip MAPE %.2f / %.2f / both %.2f", top[0].effect, r[0].effect, own_top, own_rival, metrics(top[3].pred)["trip_energy_mape_pct"], metrics(r[3].pred)["trip_energy_mape_pct"], metrics(both.pred)["trip_energy_mape_pct"])
-        pair = {frozenset({top[0].effect, r[0].effect})}
-        if own_rival > own_top + sel.MIN_MARGIN_PCT:
+        if abs(r[4] - top[4]) >= sel.MIN_MARGIN_PCT:
+            return
+        m_top, m_r = metrics(top[3].pred)["trip_energy_mape_pct"], metrics(r[3].pred)["trip_energy_mape_pct"]
+        log.info("%s and %s tie on held-out gain (%.2f / %.2f %%); trip MAPE %.2f / %.2f %%", top[0].effect, r[0].effect, top[4], r[4], m_top, m_r)
+        if m_r < m_top - TIE_MAPE_MARGIN_PCT:
             eligible.remove(r)
             eligible.insert(0, r)
-            return pair
-        if own_top > own_rival + sel.MIN_MARGIN_PCT:
-            return pair
-        # Neither's own share passes the margin: the power fit cannot tell them apart, and the
-        # trip energies, which the rank goes by, decide which is named first (the F03 fleet above:
-        # held-out trip MAPE 1.94 % with the heater, 1.81 % with the rolling loss); the finding
-        # still says the data cannot tell them apart.
-        if metrics(r[3].pred)["trip_energy_mape_pct"] < metrics(top[3].pred)["trip_energy_mape_pct"] - TIE_MAPE_MARGIN_PCT:
-            eligible.remove(r)
-            eligible.insert(0, r)
-        return set()
-    return set()
+        return
 
 
 def _note_curb_mass_alternative(finding, inertia_group, current: list, st: State, blocks, block_cols, sc_now, n_trips: int, bveh: np.ndarray) -> bool:

@@ -38,3 +38,27 @@ def test_an_idle_only_powertrain_loss_says_it_may_be_the_tables_aux_power():
     pt = SimpleNamespace(effect="powertrain_loss", parameters={"idle_w": 141.7, "copper_w_per_kn2": 0.0, "speed_w_per_mps": 0.0}, explanation="powertrain losses")
     _note_mass_signature([pt], 1.0)
     assert "a constant 142 W drawn moving and standing" in pt.explanation and "auxiliary_power_w too low in the vehicle table" in pt.explanation
+
+
+def test_confusable_candidates_tied_on_held_out_gain_go_by_trip_energy():
+    """A heater and a cold rolling loss 0.02 % of held-out gain apart (an outside van fleet): the
+    power fit cannot tell them apart, so the one with the lower held-out trip MAPE is named
+    first. Apart by more than the margin, or with weaker evidence, the order stands."""
+    from types import SimpleNamespace as NS
+
+    from pipeline.diagnose.run import _confusable_tie
+
+    def cand(effect, gain, p, mape):
+        return (NS(effect=effect, per_trip=False), None, None, NS(pred=mape), gain, 0.0, p)
+
+    def order(*cands, p_tier=1e-2):
+        eligible = list(cands)
+        _confusable_tie(eligible, lambda term: ("folds", None), lambda pred: {"trip_energy_mape_pct": pred}, p_tier)
+        return [c[0].effect for c in eligible]
+
+    heater, rolling = cand("auxiliary_load", 0.94, 5e-4, 1.94), cand("rolling_temperature", 0.92, 4.5e-3, 1.81)
+    assert order(heater, rolling) == ["rolling_temperature", "auxiliary_load"]
+    assert order(heater, cand("rolling_temperature", 0.70, 4.5e-3, 1.81)) == ["auxiliary_load", "rolling_temperature"]
+    assert order(heater, rolling, p_tier=1e-3) == ["auxiliary_load", "rolling_temperature"]
+    assert order(heater, cand("rolling_temperature", 0.92, 4.5e-3, 1.92)) == ["auxiliary_load", "rolling_temperature"]
+    assert order(heater, cand("rolling_speed", 0.93, 1e-3, 1.0)) == ["auxiliary_load", "rolling_speed"]  # not a confusable pair
