@@ -56,11 +56,12 @@ MIN_CORRELATION_PAIRS = 30
 MIN_CORRELATION_STOPS = 2
 """Places the lag pairs must come from unless one stop gives ``MIN_CORRELATION_PAIRS`` of them: one
 short stop's 10 pairs gave white noise rho >= 0.5 on 2.5 % of trips (a review)."""
-MAX_WHITE_EQUIVALENT_FACTOR = 8.0
-"""At most this much more noise than consecutive samples show (rho 0.89): altitude held between
+MAX_WHITE_EQUIVALENT_FACTOR = 32.0
+"""At most this much more noise than consecutive samples show (rho 0.96): altitude held between
 updates at a standstill reads as correlated too, and unbounded (70 at rho 0.98) it flattened a
-receiver's real 6.7 % slope to 3.8 % (a review); the outside fleet's 12 s noise loses 1.34 -> 1.38 %
-of grade RMSE to the bound."""
+receiver's real 6.7 % slope to 3.8 % (a review's reproduction). Lower bounds cost real data: the
+MOTIVES road trips (20 Hz, factors of 16-32) keep a worst trip of 10.1 % at 32, 13.4 % at 16 and
+17.3 % at 8 (22.2 % with no correction)."""
 MIN_CORRELATION = 0.5
 """Below this the noise is taken as white: a white noise's estimate scatters up to 0.3 on trips
 with few stops (the project's fleets), and the correction is then small anyway."""

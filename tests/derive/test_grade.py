@@ -114,7 +114,7 @@ def test_wandering_gps_altitude_is_measured_at_stops_and_smoothed_harder():
 
 def test_one_short_stop_measures_no_correlation_and_the_factor_is_bounded():
     """Ten lag pairs of one 31-sample stop are no measurement (white noise read 0.5 or more on
-    2.5 % of trips); and however correlated, the noise is raised at most eightfold."""
+    2.5 % of trips); and however correlated, the noise is raised at most 32-fold."""
     from pipeline.derive.grade import (
         MAX_WHITE_EQUIVALENT_FACTOR,
         noise_correlation,
