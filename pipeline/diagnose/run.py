@@ -597,6 +597,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         scheme = _scheme_for(term, current)
         return scheme, sc_halves if scheme == "halves" else sc_folds
 
+    block_v = block_cols(st.v[:, None])[:, 0]  # (standing blocks: see _heater_absent_at_standstill)
+    standstill_evidence: dict[str, tuple[float, float]] = {}  # finding -> (heater W at standstill, residual W there)
     for _step in range(MAX_FINDINGS):
         results = []
         energy_rejected.clear()  # only the last round's rejections stand: earlier ones were judged beside a model since changed
@@ -715,6 +717,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         # (before the pinned-heater and energy rules below, which may still move the pair's winner back)
         _confusable_tie(eligible, judged_against, metrics, EVIDENCE_FACTOR * p_best)
+        standstill = _heater_absent_at_standstill(eligible, judged_against, blocks, block_v)
+        if standstill is not None:
+            standstill_evidence["rolling_temperature"] = standstill
         # A cabin heated up to the warmest onset searched is no heater: HVAC at 22-24 degC ambient is
         # small, and a heating "load" that grows linearly all the way up there is a constant or a cold
         # loss standing in (an outside fleet's per-vehicle idle losses and cold rolling resistance: a
@@ -737,7 +742,11 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not eligible:
             break
         term, th, grp, after, gain, gain_null, pval = eligible[0]
-        alternatives = [r[0].effect for r in eligible[1:] if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain]
+        alternatives = [
+            r[0].effect for r in eligible[1:]
+            if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain
+            and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")  # told apart where the vehicle stands
+        ]
         apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
         # the thresholds accepted before are re-profiled beside the new finding, so that the next
@@ -1031,6 +1040,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         close = [a for a in alternatives if a not in absorbed]
         if close:
             explanation += f"; the data cannot tell it apart from {', '.join(close)}, which explains the residual almost as well"
+        if term.effect in standstill_evidence:
+            heater_w, resid_w = standstill_evidence[term.effect]
+            explanation += (
+                f"; not a cabin heater, which the moving samples alone could not rule out: where the vehicle stands, a heater would add "
+                f"{heater_w:.0f} W and the residual there is {resid_w:.0f} W"
+            )
         for alt in absorbed:
             explanation += "; " + ABSORBED_TEXT.get((term.effect, alt), "the data cannot tell it apart from {alt}: beside it, {alt} has nothing left to add").format(alt=alt)
         # Accepted on the held-out power fit; say so where the trip energies do not follow.
@@ -1475,6 +1490,47 @@ def _add_total_aux(params: dict, intervals: dict) -> None:
         per = params.get(f"aux_power_w_at_{t}_by_vehicle")
         if per:
             params[f"{name}_by_vehicle"] = {vid: float(const_by[vid] + w) for vid, w in per.items() if vid in const_by and w is not None}
+
+
+STANDING_BLOCK_MPS = 0.2
+HEATER_STANDSTILL_MIN_S = 300.0
+HEATER_STANDSTILL_SHARE = 0.3
+
+
+def _heater_absent_at_standstill(eligible: list, judged_against, blocks, block_v: np.ndarray) -> tuple[float, float] | None:
+    """Name a cold rolling loss before a heater that the standing vehicle does not draw.
+
+    A heater runs when the vehicle stands (the catalogue's signature: an offset per unit time,
+    present at a standstill); a cold rolling loss does not. On blocks where the vehicle stands
+    and the heater candidate adds power (held-out: its prediction less the model's without it),
+    the residual of the model without it should carry about that power. Where it carries less
+    than ``HEATER_STANDSTILL_SHARE`` of it, over at least ``HEATER_STANDSTILL_MIN_S`` of standing
+    on three trips, and ``rolling_temperature`` is eligible too, the rolling loss goes first (the
+    heater is judged again beside it); returns (heater W, residual W) at a standstill then, else None. Standing blocks have no grade or speed noise, so this holds
+    where the moving blocks' power fit cannot tell the two apart: an outside van fleet with cold
+    rolling resistance and wandering GPS altitude, standstill residual -6 W below 5 degC against
+    +1169 W moving, where the heater led by 0.49 % of held-out gain to 0.31 %.
+    """
+    if not eligible or eligible[0][0].effect != "auxiliary_load":
+        return None
+    rival = next((r for r in eligible[1:] if r[0].effect == "rolling_temperature"), None)
+    if rival is None:
+        return None
+    top = eligible[0]
+    before = judged_against(top[0])[1]
+    added = top[3].pred - before.pred
+    use = np.isfinite(blocks.y) & (blocks.fold >= 0) & np.isfinite(added) & np.isfinite(before.pred) & (block_v < STANDING_BLOCK_MPS) & (added > 50.0)
+    if blocks.dur[use].sum() < HEATER_STANDSTILL_MIN_S or np.unique(blocks.trip[use]).size < 3:
+        return None
+    w = blocks.dur[use]
+    heater_w = float(np.average(added[use], weights=w))
+    resid_w = float(np.average((blocks.y - before.pred)[use], weights=w))
+    log.info("auxiliary_load at standstill: adds %.0f W, the residual there is %.0f W (%.0f s standing)", heater_w, resid_w, w.sum())
+    if resid_w < HEATER_STANDSTILL_SHARE * heater_w:
+        eligible.remove(rival)
+        eligible.insert(0, rival)
+        return heater_w, resid_w
+    return None
 
 
 def _confusable_tie(eligible: list, judged_against, metrics, p_tier: float) -> None:

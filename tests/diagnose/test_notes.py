@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from pipeline.diagnose.run import _note_mass_signature
@@ -62,3 +63,30 @@ def test_confusable_candidates_tied_on_held_out_gain_go_by_trip_energy():
     assert order(heater, rolling, p_tier=1e-3) == ["auxiliary_load", "rolling_temperature"]
     assert order(heater, cand("rolling_temperature", 0.92, 4.5e-3, 1.92)) == ["auxiliary_load", "rolling_temperature"]
     assert order(heater, cand("rolling_speed", 0.93, 1e-3, 1.0)) == ["auxiliary_load", "rolling_speed"]  # not a confusable pair
+
+
+def test_a_heater_the_standing_vehicle_does_not_draw_goes_behind_the_cold_rolling_loss():
+    """Where the vehicle stands, a heater candidate adds 540 W (held out) but the residual there
+    is about 0 W: the excess is a cold rolling loss, which goes first. A heater whose standing
+    residual carries its power keeps its place."""
+    from types import SimpleNamespace as NS
+
+    from pipeline.diagnose.run import _heater_absent_at_standstill
+
+    n = 60  # 10 s blocks: 40 standing, 20 moving, on 6 trips
+    block_v = np.where(np.arange(n) < 40, 0.0, 12.0)
+    before = NS(pred=np.zeros(n))
+
+    def case(standing_residual_w):
+        y = np.where(block_v < 0.2, standing_residual_w, 1200.0)
+        blocks = NS(y=y, fold=np.zeros(n, int), dur=np.full(n, 10.0), trip=np.arange(n) % 6)
+        heater = (NS(effect="auxiliary_load", per_trip=False), None, None, NS(pred=np.full(n, 540.0)), 0.49, 0.0, 1e-3)
+        rolling = (NS(effect="rolling_temperature", per_trip=False), None, None, NS(pred=np.where(block_v < 0.2, 0.0, 1100.0)), 0.31, 0.0, 1e-3)
+        eligible = [heater, rolling]
+        got = _heater_absent_at_standstill(eligible, lambda term: ("folds", before), blocks, block_v)
+        return [c[0].effect for c in eligible], got
+
+    order, got = case(9.0)
+    assert order == ["rolling_temperature", "auxiliary_load"] and got == (540.0, 9.0)
+    order, got = case(500.0)
+    assert order == ["auxiliary_load", "rolling_temperature"] and got is None
