@@ -10,6 +10,7 @@ from pathlib import Path
 
 import polars as pl
 
+from pipeline.diagnose.terms import TERM_BY_EFFECT
 from pipeline.schema import DIAGNOSED_COLUMNS
 from pipeline.store import db as store
 from pipeline.store.paths import diagnosed_dir
@@ -103,15 +104,13 @@ def markdown_summary(d) -> str:
         ]
     if d.findings:
         lines.append(f"With every finding: MAPE {f['trip_energy_mape_pct']:.2f} %, power RMSE {f['power_rmse_w']:.0f} W (held out).")
-        per_trip = [x.effect for x in d.findings if x.effect in ("payload_mass", "wind")]
+        per_trip = [TERM_BY_EFFECT[x.effect] for x in d.findings if x.effect in TERM_BY_EFFECT and TERM_BY_EFFECT[x.effect].per_trip]
         if per_trip:
+            means = " and ".join(f"{t.effect} the mean of {'its vehicle' if t.unseen_trip_mean == 'vehicle' else 'the fleet'}'s trips" for t in per_trip)
             lines.append(
-                f"({' and '.join(per_trip)} differ by trip: for the held-out figures and `trip_predictions`, each trip's value is estimated on alternate "
-                "minutes of the trip and predicts the other minutes, so a trip's own estimate never predicts the samples it was fitted on; "
-                + ("a trip without battery data gets its vehicle's mean payload" if "payload_mass" in per_trip else "")
-                + (" and " if len(per_trip) == 2 else "")
-                + ("a trip without battery data gets the fleet's mean headwind" if "wind" in per_trip else "")
-                + ".)"
+                f"({' and '.join(t.effect for t in per_trip)} differ by trip: for the held-out figures and `trip_predictions`, each trip's value is "
+                "estimated on alternate minutes of the trip and predicts the other minutes, so a trip's own estimate never predicts the samples "
+                f"it was fitted on; a trip without battery data gets for {means}.)"
             )
         if d.near_misses:
             lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]

@@ -28,10 +28,16 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pipeline.constants import GRAVITY_MPS2
 from pipeline.derive.soc import dequantised_soc_by_trip
 from pipeline.diagnose import select as sel
-from pipeline.diagnose.terms import CONFUSABLE, TERMS, ByVehicle, State, with_vehicle_thresholds
+from pipeline.diagnose.terms import (
+    CONFUSABLE,
+    TERM_BY_EFFECT,
+    TERMS,
+    ByVehicle,
+    State,
+    with_vehicle_thresholds,
+)
 from pipeline.models.baseline import PARAMETER_NAMES, VehicleParameters, baseline_wheel_power_w
 from pipeline.models.powertrain import battery_power_from_wheel_w
 from pipeline.store import db as store
@@ -1577,9 +1583,9 @@ def _note_curb_mass_alternative(finding, inertia_group, current: list, st: State
     on a fleet whose only fault was the mass. (An outside fleet whose table had every mass 5 % low,
     and nothing concealed, came back as a mass factor of 1.050 with no word of the mass.)
     """
-    alpha = np.arctan(st.grade_pct / 100.0)
-    per_share = st.drivetrain(st.mass_kg * (st.a + GRAVITY_MPS2 * st.cr * np.cos(alpha)) * st.v)
-    mass_group = sel.expand_by_vehicle(sel.Group("curb_mass_check", block_cols(per_share[:, None]), np.array([0.0]), np.array([0.3])), bveh)
+    # the payload term's column (battery power per kg in rolling and acceleration) times the mass: per unit share of it
+    per_share = TERM_BY_EFFECT["payload_mass"].columns(st, None) * st.mass_kg[:, None]
+    mass_group = sel.expand_by_vehicle(sel.Group("curb_mass_check", block_cols(per_share), np.array([0.0]), np.array([0.3])), bveh)
     alt = [mass_group if gg is inertia_group else gg for gg in current]
     scheme = _scheme(current)
     now = sc_now if scheme == "folds" else sel.score(current, blocks, scheme, n_trips)

@@ -145,6 +145,7 @@ def test_payload_per_trip_estimates_follow_truth(concealed):
     assert all(ci[k][0] <= got[k] <= ci[k][1] and ci[k][0] >= 0.0 for k in ci)
     assert np.mean([ci[k][0] <= want[k] <= ci[k][1] for k in common]) >= 0.85
     assert "payload_kg_by_trip`: EV01/T001" in markdown_summary(case.diagnosis) and " to " in markdown_summary(case.diagnosis).split("payload_kg_by_trip")[1][:60]
+    assert "for payload_mass the mean of its vehicle's trips" in markdown_summary(case.diagnosis)
 
 
 def test_two_effects_both_found(concealed):
@@ -196,6 +197,9 @@ def test_wind_per_trip_headwind_follows_truth(concealed):
     assert len(common) >= 20
     assert np.corrcoef(g, w)[0, 1] > 0.8
     assert np.median(np.abs(g - w)) < 0.5  # m/s; true headwinds spread about 1.4 m/s (sd) on this fleet
+    # the Markdown says how a per-trip unknown is held out, and what a trip never fitted gets
+    text = markdown_summary(case.diagnosis)
+    assert "estimated on alternate minutes of the trip" in text and "for wind the mean of the fleet's trips" in text, text
 
 
 def test_gale_winds_are_held_at_the_bound_and_flagged(concealed):
