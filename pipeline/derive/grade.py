@@ -194,20 +194,26 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_fa
 
     noise = altitude_noise_m(d, z)
     smooth_noise = noise * noise_factor  # (see white_equivalent_factor)
+    # Before the first and after the last valid altitude (a segment that begins or ends in a
+    # tunnel, where a logger dropout split the trip) there is nothing to bridge to: the profile
+    # is held at its end value, grade 0. Evaluated there, the cubic pieces ran away: an outside
+    # fleet's trips dipped to -6150 m and peaked at 4176 m, grade pinned at +-25 %.
+    covered = (d >= d[good].min()) & (d <= d[good].max())
+    d_in = np.clip(d, d[good].min(), d[good].max())
     if x.size < 5:
         slope = np.polyfit(x, y, 1)[0] if x.size >= 2 else 0.0
-        z_s = np.polyval(np.polyfit(x, y, 1), d) if x.size >= 2 else np.full(n, y.mean())
-        g = np.full(n, np.clip(100.0 * slope, -MAX_GRADE_PCT, MAX_GRADE_PCT))
+        z_s = np.polyval(np.polyfit(x, y, 1), d_in) if x.size >= 2 else np.full(n, y.mean())
+        g = np.where(covered, np.clip(100.0 * slope, -MAX_GRADE_PCT, MAX_GRADE_PCT), 0.0)
     else:
         density = w.sum() / max(x[-1] - x[0], GRID_STEP_M)  # weight per metre
         # Penalty lam ~ L^4 * density / 3 gives an equivalent kernel of about L metres;
         # noise enters squared (variance), so L grows as sqrt(noise).
         lam = SMOOTH_LENGTH_M**4 * density * (smooth_noise / REFERENCE_NOISE_M) ** 2 / 3.0
         spline = smoothing_spline(x, y, w, lam)
-        z_s = spline(d)
-        g = np.clip(100.0 * spline.derivative()(d), -MAX_GRADE_PCT, MAX_GRADE_PCT)
-        grid = np.arange(d[0], d[-1] + GRID_STEP_M, GRID_STEP_M)
-        profile = spline(grid)
+        z_s = spline(d_in)
+        g = np.where(covered, np.clip(100.0 * spline.derivative()(d_in), -MAX_GRADE_PCT, MAX_GRADE_PCT), 0.0)
+        grid = np.arange(d[good].min(), d[good].max() + GRID_STEP_M, GRID_STEP_M)
+        profile = spline(np.minimum(grid, d[good].max()))
         dz = np.diff(profile)
         return GradeResult(g, z_s, float(dz[dz > 0].sum()), float(-dz[dz < 0].sum()), noise, n_bridged, True)
     dz = np.diff(np.asarray(z_s))

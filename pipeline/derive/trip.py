@@ -44,7 +44,7 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         events.append(CleaningEvent("altitude_unavailable", "flagged", frame.height, f"{g.reason}: grade set to 0 %"))
     elif g.n_bridged:
         events.append(
-            CleaningEvent("altitude_gap_bridged", "repaired", g.n_bridged, "missing or removed altitude bridged linearly over distance before smoothing")
+            CleaningEvent("altitude_gap_bridged", "repaired", g.n_bridged, "missing or removed altitude bridged over distance by the smoothed profile; where a segment begins or ends without a fix, held at the nearest one (grade 0)")
         )
     # NaN -> null on construction (nan_to_null), as fill_nan(None) did, without a query each.
     out = with_series(

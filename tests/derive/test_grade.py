@@ -68,6 +68,29 @@ def test_gap_does_not_make_a_cliff():
     assert r.elevation_gain_m == pytest.approx(2 * 0.02 * d1[-1] + 40, rel=0.02)
 
 
+def test_a_segment_that_ends_or_begins_without_altitude_is_held_flat():
+    """A logger dropout inside a tunnel: the segment before ends, and the one after begins, with
+    no altitude. There is nothing to bridge to there, and the spline's cubic ends, evaluated past
+    the last fix, ran to -6150 m and 4176 m on an outside fleet (grade pinned at 25 %, elevation
+    gain 6965 m on a trip that climbed 120 m). Held at the end values, grade 0."""
+    from pipeline.derive.grade import grade_by_segment
+
+    rng = np.random.default_rng(4)
+    d1 = np.arange(0.0, 3000.0, 10.0)
+    true_z = 500 + 20 * np.sin(d1 / 500.0)
+    z1, z2 = true_z + rng.normal(0, 2.0, d1.size), true_z[::-1] + rng.normal(0, 2.0, d1.size)
+    z1[-80:] = np.nan  # into the tunnel, then the dropout
+    z2[:60] = np.nan  # still in the tunnel after it
+    d = np.concatenate([d1, d1[-1] + 50.0 + d1])
+    z = np.concatenate([z1, z2])
+    r = grade_by_segment(d, z, np.repeat([0, 1], d1.size))
+    assert np.nanmin(r.altitude_smooth_m) > 475 and np.nanmax(r.altitude_smooth_m) < 525
+    assert np.abs(r.grade_pct).max() < 6.0  # the road's own grades reach 4 %
+    assert np.all(r.grade_pct[d1.size - 80 : d1.size + 60] == 0.0)
+    assert r.elevation_gain_m < 100  # the profile climbs about 40 m, and again after the gap
+    assert r.n_bridged == 140
+
+
 def _route_with_stops(rng, noise, n_stops=8, stop_s=40, leg_m=1500.0, v=10.0):
     """1 Hz: legs at 10 m/s between stops of ``stop_s`` s; hills of 1-2.5 km (grades to 6 %); altitude + ``noise(n)``."""
     d_parts, pos = [], 0.0
