@@ -20,6 +20,22 @@ VOLTAGE_JUMP_FRACTION = 0.15
 """A pack voltage does not move 15 % away from its neighbours' median within seconds."""
 
 
+SAG_MIN_CURRENT_STEP_A = 20.0
+SAG_MIN_SAMPLES = 20
+
+
+def _effective_resistance_ohm(du_v: np.ndarray, di_a: np.ndarray, bad: np.ndarray) -> float:
+    """The trip's terminal-voltage sag per ampere above its neighbours' current [ohm]: median of
+    -du/di over samples whose current steps at least ``SAG_MIN_CURRENT_STEP_A``; 0 with fewer
+    than ``SAG_MIN_SAMPLES`` of them or a non-physical (negative) value. A median, so the few
+    glitches the rule is for do not set it."""
+    use = ~bad & np.isfinite(du_v) & np.isfinite(di_a) & (np.abs(di_a) >= SAG_MIN_CURRENT_STEP_A)
+    if use.sum() < SAG_MIN_SAMPLES:
+        return 0.0
+    r = float(np.median(-du_v[use] / di_a[use]))
+    return r if np.isfinite(r) and r > 0 else 0.0
+
+
 def has_battery_channels(voltage_v: np.ndarray, current_a: np.ndarray) -> bool:
     return bool(np.isfinite(voltage_v).any() and np.isfinite(current_a).any())
 
@@ -30,10 +46,16 @@ def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarr
     i = np.asarray(current_a, dtype=float).copy()
     events = []
     bad_u = ~np.isfinite(u) | (u < VOLTAGE_MIN_V) | (u > VOLTAGE_MAX_V)
+    bad_i = ~np.isfinite(i) | (np.abs(i) > CURRENT_MAX_A)
     half = max(2, int(round(2.5 / period_s)))
     med = rolling_median(np.where(bad_u, np.nan, u), half)
-    bad_u |= np.abs(u - med) > VOLTAGE_JUMP_FRACTION * np.abs(med)
-    bad_i = ~np.isfinite(i) | (np.abs(i) > CURRENT_MAX_A)
+    # A pack's terminal voltage sags with its current (U = Voc - R I, seed 000 eq. (13)): a cold
+    # pack at a hard acceleration drops more than 15 % below its neighbours and is no outlier. The
+    # departure the current explains, at the trip's own effective resistance, is taken out first.
+    du = u - med
+    di = i - rolling_median(np.where(bad_i, np.nan, i), half)
+    du_left = du + _effective_resistance_ohm(du, di, bad_u | bad_i) * di
+    bad_u |= np.abs(du_left) > VOLTAGE_JUMP_FRACTION * np.abs(med)
     n_bad = int((bad_u | bad_i).sum())
     # say which: a value missing from the log (or nulled by the reader as unparseable) is not
     # an outlier, and the detail must not send the reader looking for one

@@ -62,3 +62,68 @@ def heading_deg(lat_deg: np.ndarray, lon_deg: np.ndarray, distance_m_: np.ndarra
     ok = np.isfinite(brg) & (d[ahead] - d[back] >= min_step_m)
     out[ok] = brg[ok]
     return out
+
+
+EARTH_RADIUS_M = 6_371_008.8
+SPEED_SCALE_WINDOW_S = 10.0
+"""GPS chords over this long: GPS position noise (a few metres) is small against 100-300 m of
+travel, and a road's curvature over it costs well under 1 % (straight windows only, below)."""
+SPEED_SCALE_STEP_S = 2.0
+SPEED_SCALE_STRAIGHT = 0.995
+"""A window counts when its chord is at least this share of the path through its 2 s points:
+curves and jittery positions make the chord shorter than the road."""
+SPEED_SCALE_MIN_TRAVEL_M = 50.0
+SPEED_SCALE_MIN_WINDOWS = 30
+SPEED_SCALE_TOLERANCE = 0.01
+"""Scale errors below this are left alone: on four simulators' fleets with exact speed the trips'
+estimates (30 windows or more) stay within 0.6 % of 1 (curvature, GPS noise and quantised speed),
+so a smaller "correction" would as likely add an error as remove one."""
+
+
+def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, segment_id: np.ndarray) -> tuple[float, int]:
+    """(GPS distance / integrated speed, windows used) over straight, moving 10 s windows.
+
+    A wheel-speed signal is only as right as the tyre radius the vehicle assumes: worn,
+    under-inflated or non-standard tyres put every speed, distance and road-load power off
+    by the same factor (real MOTIVES logs: GPS travels 1.4-1.7 % further than the speed
+    says on every trip). GPS positions are an independent measure of distance. Each
+    segment is cut into consecutive windows of ``SPEED_SCALE_WINDOW_S``; a window is used
+    when every position in it is known, it covers ``SPEED_SCALE_MIN_TRAVEL_M`` and it is
+    straight (``SPEED_SCALE_STRAIGHT``). NaN with no usable window.
+
+    >>> t = np.arange(0.0, 600.0)
+    >>> lat = 48.0 + np.arange(600.0) * 15.0 / 111_195.0  # due north at 15 m/s
+    >>> r, n = gps_speed_scale(t, np.full(600, 15.0 / 1.02), lat, np.full(600, 11.0), np.zeros(600, int))
+    >>> round(r, 3), n
+    (1.02, 59)
+    """
+    t = np.asarray(t_s, float)
+    v = np.asarray(speed_mps, float)
+    la, lo = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
+    num = den = 0.0
+    n_used = 0
+    for a, b in segments(segment_id):
+        tt, vv, x, y = t[a:b], v[a:b], la[a:b], lo[a:b]
+        if tt.size < 3 or tt[-1] - tt[0] < SPEED_SCALE_WINDOW_S:
+            continue
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (vv[1:] + vv[:-1]) * np.diff(tt))))
+        missing = np.concatenate(([0], np.cumsum(~(np.isfinite(x) & np.isfinite(y)))))
+        k = np.unique(np.searchsorted(tt, np.arange(tt[0], tt[-1], SPEED_SCALE_STEP_S)))
+        per = int(round(SPEED_SCALE_WINDOW_S / SPEED_SCALE_STEP_S))
+        nw = (k.size - 1) // per
+        if nw < 1:
+            continue
+        idx = k[: nw * per + 1]
+        win = np.stack([idx[j : j + nw * per : per] for j in range(per + 1)], axis=1)  # (nw, per + 1)
+        known = (missing[win[:, -1] + 1] - missing[win[:, 0]]) == 0
+        xs, ys = x[win], y[win]
+        with np.errstate(invalid="ignore"):
+            steps = EARTH_RADIUS_M * np.hypot(np.diff(xs, axis=1), np.diff(ys, axis=1) * np.cos(0.5 * (xs[:, 1:] + xs[:, :-1])))
+            chord = EARTH_RADIUS_M * np.hypot(xs[:, -1] - xs[:, 0], (ys[:, -1] - ys[:, 0]) * np.cos(0.5 * (xs[:, -1] + xs[:, 0])))
+            path = steps.sum(axis=1)
+            travel = cum[win[:, -1]] - cum[win[:, 0]]
+            use = known & (travel >= SPEED_SCALE_MIN_TRAVEL_M) & (path > 0) & (chord >= SPEED_SCALE_STRAIGHT * path)
+        num += float(chord[use].sum())
+        den += float(travel[use].sum())
+        n_used += int(use.sum())
+    return (num / den if den > 0 else float("nan")), n_used

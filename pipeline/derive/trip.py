@@ -14,7 +14,13 @@ import polars as pl
 from pipeline.clean.events import CleaningEvent
 from pipeline.clean.util import with_series
 from pipeline.derive.grade import GradeResult, grade_by_segment
-from pipeline.derive.kinematics import distance_m, heading_deg
+from pipeline.derive.kinematics import (
+    SPEED_SCALE_MIN_WINDOWS,
+    SPEED_SCALE_TOLERANCE,
+    distance_m,
+    gps_speed_scale,
+    heading_deg,
+)
 from pipeline.derive.style import style_metrics
 from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
 
@@ -34,12 +40,25 @@ def _float_nan(col: pl.Series) -> np.ndarray:
 def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     v = frame["speed_mps"].to_numpy()
     dt = frame["dt_s"].to_numpy()
-    d = distance_m(v, dt)
     lat = _float_nan(frame["latitude_deg"])
     lon = _float_nan(frame["longitude_deg"])
+    events = []
+    scale, n_windows = gps_speed_scale(frame["elapsed_s"].to_numpy(), v, lat, lon, frame["segment_id"].to_numpy())
+    if n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
+        # speed, acceleration and so distance and grade follow the tyre radius the logger assumed:
+        # all are put on GPS distance (speed_raw_kmh keeps what the log said)
+        frame = with_series(frame, speed_mps=frame["speed_mps"] * scale, speed_kmh=frame["speed_kmh"] * scale, accel_mps2=frame["accel_mps2"] * scale)
+        v = frame["speed_mps"].to_numpy()
+        events.append(
+            CleaningEvent(
+                "speed_scale_corrected", "repaired", frame.height,
+                f"the speed signal covers {abs(1.0 / scale - 1.0) * 100:.1f} % {'more' if scale < 1 else 'less'} distance than GPS over {n_windows} straight 10 s windows "
+                f"(a tyre radius other than the logger assumes): speed and acceleration scaled by {scale:.4f}",
+            )
+        )
+    d = distance_m(v, dt)
     alt = _float_nan(frame["altitude_m"])
     g = grade_by_segment(d, alt, frame["segment_id"].to_numpy())
-    events = []
     if not g.available:
         events.append(CleaningEvent("altitude_unavailable", "flagged", frame.height, f"{g.reason}: grade set to 0 %"))
     elif g.n_bridged:

@@ -270,3 +270,19 @@ def test_a_rate_outside_the_contracts_1_to_10_hz_is_flagged_not_rejected(rate_hz
     if flagged:
         assert f"{rate_hz:.2f} Hz" in events["sample_rate_outside_contract"].detail
         assert events["sample_rate_outside_contract"].action == "flagged"
+
+
+def test_a_cold_pack_sagging_with_its_current_is_not_an_outlier():
+    """U = Voc - R I with R so high (a cold pack) that hard accelerations pull the voltage 20 % below
+    its neighbours: the current explains the sag, so nothing is replaced; a glitch beside it
+    still is."""
+    trip = make_trip(600, seed=3)
+    i = trip["battery_current_a"].to_numpy().copy()
+    i[::20] += 250.0  # hard accelerations, one sample each
+    u = 380.0 - 0.3 * i  # 0.3 ohm: 250 A more is 75 V, 20 % of the pack
+    u[105] = 0.5 * u[105]  # and a voltage glitch at an ordinary current
+    cleaned = clean_trip(trip.with_columns(battery_voltage_v=pl.Series(u), battery_current_a=pl.Series(i)))
+    assert by_rule(cleaned.events).get("battery_outlier") == 1, cleaned.events
+    f = cleaned.frame
+    assert f["battery_voltage_v"][40] == pytest.approx(u[40])  # the sag is kept as measured
+    assert f["battery_voltage_v"][105] == pytest.approx(u[104], rel=0.02)

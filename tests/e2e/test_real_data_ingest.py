@@ -35,6 +35,11 @@ def test_real_data_set_ingests_end_to_end(real_data, tmp_path, adapter, folder, 
     assert all(v == 0 for v in run_checks(db).values())
     for trip_id, (km, kwh) in expected.items():
         dist, energy = run_query(db, "select distance_km, energy_kwh_measured from trips where trip_id = ?", params=[trip_id]).row(0)
+        # SOURCE.md's distance is the logged speed's; where GPS says the speed reads off, the
+        # stored distance is GPS's (MOTIVES road trips: 1.4-1.6 % further)
+        scaled = run_query(db, "select detail from cleaning_events where rule = 'speed_scale_corrected' and trip_id = ?", params=[trip_id]).rows()
+        if scaled:
+            km *= float(scaled[0][0].rsplit("scaled by ", 1)[1])
         assert dist == pytest.approx(km, rel=0.01)
         if kwh is None:
             assert energy is None

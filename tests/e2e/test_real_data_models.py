@@ -20,7 +20,9 @@ pytestmark = pytest.mark.real_data
 # adapter, folder, recorded held-out MAPE of physics_residual [%], of baseline [%], recorded max abs error of physics_residual [%]
 RECORDED = [
     ("bmw-i3-tum", "bmw_i3_tum", 2.4, 19.2, 5.0),
-    ("motives-gecr", "motives_lab_gecr", 4.3, 4.8, 10.1),  # 4.7 / 6.4 / 22.2 before the grade allowed for wandering GPS altitude
+    # 4.7 / 6.4 / 22.2 before the grade allowed for wandering GPS altitude; 4.3 / 4.8 / 10.1 before
+    # the speed signal was put on GPS distance (it reads 1.4-1.6 % short on every road trip)
+    ("motives-gecr", "motives_lab_gecr", 3.7, 4.5, 8.4),
     ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 19.6, 22.3, 51.8),
 ]
 MARGIN_PCT = 2.0
@@ -40,3 +42,15 @@ def test_heldout_accuracy_on_real_data(real_data, tmp_path, adapter, folder, phy
     assert summary["physics_residual"] <= summary["baseline"] + 1e-9
     rows = run_query(db, "select heldout from trip_predictions").to_series().to_list()
     assert all(rows)
+
+
+def test_motives_speed_signal_is_put_on_gps_distance(real_data, tmp_path):
+    """The MOTIVES car's logged speed covers 1.4-1.6 % less distance than its GPS on each of the
+    three road trips (straight 10 s windows), so the ingest scales it; the chassis-dyno runs
+    have no GPS and keep the speed as logged."""
+    db = tmp_path / "m.duckdb"
+    run.ingest(real_data / "motives_lab_gecr", db, source="motives-gecr", progress=False)
+    rows = run_query(db, "select trip_id, detail from cleaning_events where rule = 'speed_scale_corrected' order by trip_id").rows()
+    assert [t for t, _ in rows] == ["rw_011", "rw_026", "rw_090"], rows
+    for _, detail in rows:
+        assert 1.012 <= float(detail.rsplit("scaled by ", 1)[1]) <= 1.018, detail

@@ -332,3 +332,25 @@ def test_a_trip_logged_below_1_hz_is_stored_and_named_in_the_summary(tmp_path):
     text = run.format_summary(summary, db)
     assert "1 trip logged outside the contract's 1-10 Hz (0.50 Hz: v1/slow)" in text, text
     assert q(db, "select vehicle_id, trip_id from cleaning_events where rule = 'sample_rate_outside_contract'") == [("v1", "slow")]
+
+
+def test_a_speed_signal_off_against_gps_is_rescaled_and_said(tmp_path):
+    """A wheel-speed signal 3 % high (a tyre smaller than the logger assumes) is put back on GPS
+    distance, and the event says by how much; one within 1 % of GPS is left as logged."""
+    root = tmp_path / "logs"
+    root.mkdir()
+    exact = make_trip(900, vehicle_id="v1", trip_id="exact", seed=1)
+    high = make_trip(900, vehicle_id="v2", trip_id="high", seed=1)
+    high = high.with_columns(pl.col("speed_kmh") * 1.03)
+    exact.write_parquet(root / "exact.parquet")
+    high.write_parquet(root / "high.parquet")
+    db = tmp_path / "f.duckdb"
+    run.ingest(root, db, progress=False)
+    events = q(db, "select vehicle_id, detail from cleaning_events where rule = 'speed_scale_corrected'")
+    assert [v for v, _ in events] == ["v2"], events
+    scale = float(events[0][1].rsplit("scaled by ", 1)[1])
+    # GPS here is drawn at 111 000 m per degree, 0.18 % short of the Earth's 111 195
+    assert scale == pytest.approx(1.0018 / 1.03, abs=0.002), events
+    assert "2.8 % more distance than GPS" in events[0][1], events  # 1.03 / 1.0018
+    km = dict(q(db, "select vehicle_id, distance_km from trips"))
+    assert km["v2"] == pytest.approx(km["v1"] * 1.0018, rel=0.002), km
