@@ -27,13 +27,14 @@ SAG_MIN_SAMPLES = 20
 def _effective_resistance_ohm(du_v: np.ndarray, di_a: np.ndarray, bad: np.ndarray) -> float:
     """The trip's terminal-voltage sag per ampere above its neighbours' current [ohm]: median of
     -du/di over samples whose current steps at least ``SAG_MIN_CURRENT_STEP_A``; 0 with fewer
-    than ``SAG_MIN_SAMPLES`` of them or a non-physical (negative) value. A median, so the few
+    than ``SAG_MIN_SAMPLES`` of them. Negative where the logger's current sign is reversed (this
+    runs before the sign rule): the signed slope still cancels the sag. A median, so the few
     glitches the rule is for do not set it."""
     use = ~bad & np.isfinite(du_v) & np.isfinite(di_a) & (np.abs(di_a) >= SAG_MIN_CURRENT_STEP_A)
     if use.sum() < SAG_MIN_SAMPLES:
         return 0.0
     r = float(np.median(-du_v[use] / di_a[use]))
-    return r if np.isfinite(r) and r > 0 else 0.0
+    return r if np.isfinite(r) else 0.0
 
 
 def has_battery_channels(voltage_v: np.ndarray, current_a: np.ndarray) -> bool:

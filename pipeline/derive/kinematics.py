@@ -74,6 +74,12 @@ SPEED_SCALE_STRAIGHT = 0.995
 curves and jittery positions make the chord shorter than the road."""
 SPEED_SCALE_MIN_TRAVEL_M = 50.0
 SPEED_SCALE_MIN_WINDOWS = 30
+SPEED_SCALE_MAX_WINDOW_ERROR = 0.5
+"""A window whose chord/travel is more than this share off the trip's median is a held, frozen or
+jumping position, and is left out (a receiver holding its fix between updates of 1-2 s puts honest
+windows 20-30 % off, both ways: MOTIVES)."""
+SPEED_SCALE_MAX_CORRECTION = 0.08
+"""Beyond this a mismatch is no tyre radius (a worn, soft or non-standard tyre is a few % off)."""
 SPEED_SCALE_TOLERANCE = 0.01
 """Scale errors below this are left alone: on four simulators' fleets with exact speed the trips'
 estimates (30 windows or more) stay within 0.6 % of 1 (curvature, GPS noise and quantised speed),
@@ -100,8 +106,7 @@ def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray,
     t = np.asarray(t_s, float)
     v = np.asarray(speed_mps, float)
     la, lo = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
-    num = den = 0.0
-    n_used = 0
+    chords, travels = [], []
     for a, b in segments(segment_id):
         tt, vv, x, y = t[a:b], v[a:b], la[a:b], lo[a:b]
         if tt.size < 3 or tt[-1] - tt[0] < SPEED_SCALE_WINDOW_S:
@@ -118,12 +123,21 @@ def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray,
         known = (missing[win[:, -1] + 1] - missing[win[:, 0]]) == 0
         xs, ys = x[win], y[win]
         with np.errstate(invalid="ignore"):
-            steps = EARTH_RADIUS_M * np.hypot(np.diff(xs, axis=1), np.diff(ys, axis=1) * np.cos(0.5 * (xs[:, 1:] + xs[:, :-1])))
-            chord = EARTH_RADIUS_M * np.hypot(xs[:, -1] - xs[:, 0], (ys[:, -1] - ys[:, 0]) * np.cos(0.5 * (xs[:, -1] + xs[:, 0])))
+            def wrap(dlon):  # across +-180 deg of longitude
+                return (dlon + np.pi) % (2.0 * np.pi) - np.pi
+
+            steps = EARTH_RADIUS_M * np.hypot(np.diff(xs, axis=1), wrap(np.diff(ys, axis=1)) * np.cos(0.5 * (xs[:, 1:] + xs[:, :-1])))
+            chord = EARTH_RADIUS_M * np.hypot(xs[:, -1] - xs[:, 0], wrap(ys[:, -1] - ys[:, 0]) * np.cos(0.5 * (xs[:, -1] + xs[:, 0])))
             path = steps.sum(axis=1)
             travel = cum[win[:, -1]] - cum[win[:, 0]]
             use = known & (travel >= SPEED_SCALE_MIN_TRAVEL_M) & (path > 0) & (chord >= SPEED_SCALE_STRAIGHT * path)
-        num += float(chord[use].sum())
-        den += float(travel[use].sum())
-        n_used += int(use.sum())
-    return (num / den if den > 0 else float("nan")), n_used
+        chords.append(chord[use])
+        travels.append(travel[use])
+    if not chords or not sum(c.size for c in chords):
+        return float("nan"), 0
+    chord, travel = np.concatenate(chords), np.concatenate(travels)
+    # A window far off the trip's own ratio is a held, frozen or jumping position, not the
+    # speed's scale; the ratio of sums over the rest keeps GPS noise's telescoping.
+    ratio = chord / travel
+    keep = np.abs(ratio - np.median(ratio)) <= SPEED_SCALE_MAX_WINDOW_ERROR * np.median(ratio)
+    return float(chord[keep].sum() / travel[keep].sum()), int(keep.sum())

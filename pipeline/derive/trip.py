@@ -12,10 +12,12 @@ import numpy as np
 import polars as pl
 
 from pipeline.clean.events import CleaningEvent
-from pipeline.clean.util import with_series
+from pipeline.clean.util import runs, with_series
 from pipeline.derive.grade import GradeResult, grade_by_segment
 from pipeline.derive.kinematics import (
+    SPEED_SCALE_MAX_CORRECTION,
     SPEED_SCALE_MIN_WINDOWS,
+    SPEED_SCALE_STEP_S,
     SPEED_SCALE_TOLERANCE,
     distance_m,
     gps_speed_scale,
@@ -43,8 +45,29 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     lat = _float_nan(frame["latitude_deg"])
     lon = _float_nan(frame["longitude_deg"])
     events = []
-    scale, n_windows = gps_speed_scale(frame["elapsed_s"].to_numpy(), v, lat, lon, frame["segment_id"].to_numpy())
-    if n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
+    # Positions the cleaning held before the first or after the last fix, or bridged over more
+    # than a step, measure no distance (a held start reads as a standing car that the speed says
+    # moved); a bridge between fixes 1 s apart (GPS at 1 Hz in a 10 Hz log) is kept.
+    t_s = frame["elapsed_s"].to_numpy()
+    filled = frame["flag_gps_filled"].to_numpy()
+    unmeasured = np.zeros(filled.size, bool)
+    for a, b in runs(filled):
+        if a == 0 or b == filled.size or t_s[b] - t_s[a - 1] > SPEED_SCALE_STEP_S:
+            unmeasured[a:b] = True
+    unmeasured |= frame["flag_speed_repaired"].to_numpy()  # nor is an interpolated speed a measured one
+    scale, n_windows = gps_speed_scale(
+        t_s, v, np.where(unmeasured, np.nan, lat), np.where(unmeasured, np.nan, lon), frame["segment_id"].to_numpy()
+    )
+    if n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
+        # no tyre is that far off: a unit (mph as km/h) or a sensor fault, which the speed rules
+        # above have already been applied to; said, not silently rescaled
+        events.append(
+            CleaningEvent(
+                "speed_scale_implausible", "flagged", frame.height,
+                f"GPS travels {scale:.3f} times the distance the speed signal says over {n_windows} straight windows; speed kept as logged",
+            )
+        )
+    elif n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
         # speed, acceleration and so distance and grade follow the tyre radius the logger assumed:
         # all are put on GPS distance (speed_raw_kmh keeps what the log said)
         frame = with_series(frame, speed_mps=frame["speed_mps"] * scale, speed_kmh=frame["speed_kmh"] * scale, accel_mps2=frame["accel_mps2"] * scale)

@@ -286,3 +286,17 @@ def test_a_cold_pack_sagging_with_its_current_is_not_an_outlier():
     f = cleaned.frame
     assert f["battery_voltage_v"][40] == pytest.approx(u[40])  # the sag is kept as measured
     assert f["battery_voltage_v"][105] == pytest.approx(u[104], rel=0.02)
+
+
+def test_a_sag_is_kept_with_the_current_sign_reversed_too():
+    """The sag rule runs before the current-sign rule: with the logger's current the wrong way
+    round the slope is negative, and the signed slope still explains the sag (a review found the
+    clamp at 0 replaced every sag, and erased the current peaks with them)."""
+    trip = make_trip(600, seed=3)
+    i = trip["battery_current_a"].to_numpy().copy()
+    i[::20] += 250.0
+    u = 380.0 - 0.3 * i
+    u[105] = 0.5 * u[105]
+    cleaned = clean_trip(trip.with_columns(battery_voltage_v=pl.Series(u), battery_current_a=pl.Series(-i)))
+    assert by_rule(cleaned.events).get("battery_outlier") == 1, cleaned.events
+    assert cleaned.frame["battery_voltage_v"][40] == pytest.approx(u[40])

@@ -149,3 +149,14 @@ def test_one_short_stop_measures_no_correlation_and_the_factor_is_bounded():
     assert noise_correlation(d, rng.normal(0, 3, d.size)) is None
     assert white_equivalent_factor(0.98) == MAX_WHITE_EQUIVALENT_FACTOR
     assert white_equivalent_factor(0.4) == 1.0 and white_equivalent_factor(None) == 1.0
+
+
+def test_gps_speed_scale_across_the_antimeridian():
+    """Longitude wraps at +-180 deg: unwrapped, one window's chord was the Earth's width (a
+    review: the trip's speed would have been multiplied by 4326)."""
+    from pipeline.derive.kinematics import gps_speed_scale
+
+    t = np.arange(600.0)
+    lon = (179.97 + 15 * t / (111_195 * np.cos(np.radians(-17))) + 180) % 360 - 180
+    r, n = gps_speed_scale(t, np.full(600, 15.0), np.full(600, -17.0), lon, np.zeros(600, int))
+    assert r == pytest.approx(1.0, abs=0.002) and n >= 50

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import duckdb
+import numpy as np
 import polars as pl
 import pytest
 
@@ -354,3 +355,24 @@ def test_a_speed_signal_off_against_gps_is_rescaled_and_said(tmp_path):
     assert "2.8 % more distance than GPS" in events[0][1], events  # 1.03 / 1.0018
     km = dict(q(db, "select vehicle_id, distance_km from trips"))
     assert km["v2"] == pytest.approx(km["v1"] * 1.0018, rel=0.002), km
+
+
+def test_frozen_gps_or_a_speed_in_mph_is_not_read_as_a_tyre_radius(tmp_path):
+    """A receiver repeating its fix for 25 s, or a logger with no fix for the first 8 s, made an
+    exact speed look 1-2 % off (a review); a speed logged in mph is said, not rescaled."""
+    root = tmp_path / "logs"
+    root.mkdir()
+    frozen = make_trip(600, vehicle_id="v1", trip_id="frozen", seed=1)
+    lat = frozen["latitude_deg"].to_numpy().copy()
+    lat[300:325] = lat[299]
+    frozen.with_columns(latitude_deg=pl.Series(lat)).write_parquet(root / "frozen.parquet")
+    late = make_trip(600, vehicle_id="v1", trip_id="late", seed=2)
+    lat = late["latitude_deg"].to_numpy().copy()
+    lat[:8] = np.nan
+    late.with_columns(latitude_deg=pl.Series(lat)).write_parquet(root / "late.parquet")
+    make_trip(900, vehicle_id="v2", trip_id="mph", seed=1).with_columns(pl.col("speed_kmh") / 1.609344).write_parquet(root / "mph.parquet")
+    db = tmp_path / "f.duckdb"
+    run.ingest(root, db, progress=False)
+    rules = q(db, "select trip_id, rule from cleaning_events where rule like 'speed_scale%' order by trip_id")
+    assert rules == [("mph", "speed_scale_implausible")], rules
+    assert q(db, "select round(max_speed_kmh) from trips where trip_id = 'mph'")[0][0] < 60  # kept as logged
