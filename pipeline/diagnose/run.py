@@ -227,7 +227,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         v=v, a=a, grade_pct=g, temp_c=num("ambient_temp_c"), soc_pct=dequantised_soc_by_trip(num("elapsed_s"), num("soc_pct"), trip_s), heading_deg=num("heading_deg"),
         surface=samples["road_surface"].fill_null("").to_numpy().astype(str), condition=samples["road_condition"].fill_null("").to_numpy().astype(str),
         mass_kg=pv["mass_kg"], cr=pv["rolling_coefficient"], cda_m2=pv["drag_area_m2"], eta_drive=pv["drivetrain_efficiency"], eta_regen=pv["regen_efficiency"],
-        wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"), vehicle=veh,
+        wheel_w=wheel, trip=trip_s, altitude_m=num("altitude_smooth_m"), vehicle=veh, elapsed_s=num("elapsed_s"),
         aux_from_table=np.isin(veh, params.filter((pl.col("parameter") == "auxiliary_power_w") & (pl.col("source") == "vehicle_table"))["vehicle_id"].to_numpy()),
     )
     ctx = _context(vp, st)
@@ -1366,6 +1366,8 @@ def _unidentified_parameters(term, th, names: list[str]) -> list[str]:
             out += ["heating_w_per_k", "aux_power_w_at_0c"] + (["aux_power_w_at_20c"] if heat_c > 20.0 else [])
         if "cooling_w_per_k" in names:
             out += ["cooling_w_per_k", "aux_power_w_at_30c"] + (["aux_power_w_at_20c"] if cool_c < 20.0 else [])
+        if "warmup_w_per_k" in names:
+            out += ["warmup_w_per_k", "warmup_extra_w_at_0c"]
         return list(dict.fromkeys(out))
     return []
 

@@ -74,6 +74,7 @@ class State:
     altitude_m: np.ndarray | None = None  # smoothed altitude above sea level, NaN where unknown
     aux_from_table: np.ndarray | None = None  # per sample: the vehicle's constant aux power is the table's, not identified
     vehicle: np.ndarray | None = None  # per sample: vehicle_id
+    elapsed_s: np.ndarray | None = None  # per sample: time since the trip's start [s]
 
     @property
     def traction(self) -> np.ndarray:
@@ -318,10 +319,27 @@ def _power_cap(st: State, cap_kw):
     return _col(np.clip(-st.regen_battery_w - cap_kw * 1000.0, 0.0, None))
 
 
+HEATER_WARMUP_S = 300.0
+"""Time constant [s] of a cabin heater's start-up draw above its steady draw. A cold cabin (its air,
+seats and trim at ambient) is heated at full power until it nears the set point: the BMW i3's
+logged heater draws about twice its steady power in the first 5 minutes of its cold trips (TripB37
+at -3 degC: 4.5 kW, then 2.9, 2.3, 2.3 kW per 5 minutes; TripB38 and TripB11 alike), decaying with
+120-260 s; two outside generators used 300 and 600 s. One fixed constant: what a trip's energy
+sees is the extra draw's integral, which the fitted amplitude carries."""
+
+
 def _aux(st: State, thresholds):
+    """Heating below, cooling above their onsets [K of ambient], and the heater's start-up extra.
+
+    The start-up column is the heating column times exp(-t / ``HEATER_WARMUP_S``): the
+    extra draw grows with how far the cabin starts below its set point (the ambient below
+    the onset), as the steady draw does.
+    """
     t_heat_c, t_cool_c = thresholds
     t = np.where(np.isfinite(st.temp_c), st.temp_c, 20.0)
-    return np.column_stack([np.clip(t_heat_c - t, 0.0, None), np.clip(t - t_cool_c, 0.0, None)])
+    heating = np.clip(t_heat_c - t, 0.0, None)
+    elapsed = np.nan_to_num(st.elapsed_s, nan=np.inf) if st.elapsed_s is not None else np.full(t.size, np.inf)
+    return np.column_stack([heating, np.clip(t - t_cool_c, 0.0, None), heating * np.exp(-np.maximum(elapsed, 0.0) / HEATER_WARMUP_S)])
 
 
 def _cr_ratio_0c(scale: float) -> float:
@@ -389,7 +407,7 @@ TERMS: tuple[Term, ...] = (
     ),
     Term(
         # (slopes up to 1 kW/K: a midibus heating a 20 K difference draws 10-20 kW)
-        "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k"), ((0.0, 1000.0), (0.0, 1000.0)), "trip", "temp_c",
+        "auxiliary_load", _aux, ("heating_w_per_k", "cooling_w_per_k", "warmup_w_per_k"), ((0.0, 1000.0), (0.0, 1000.0), (0.0, 2000.0)), "trip", "temp_c",
         grid=tuple(float(x) / 2 for x in range(24, 49)), threshold_name="heating_below_c",
         grid2=tuple(float(x) / 2 for x in range(32, 73)), threshold2_name="cooling_above_c",
         active=lambda st, th: np.isfinite(st.temp_c) & ((st.temp_c < th[0]) | (st.temp_c > th[1])),
@@ -400,11 +418,17 @@ TERMS: tuple[Term, ...] = (
             "aux_power_w_at_30c": _aux_w(c, th, 30.0),
             "heating_w_per_k": c["heating_w_per_k"], "cooling_w_per_k": c["cooling_w_per_k"],
             "heating_below_c": th[0], "cooling_above_c": th[1],
+            # the heater's extra draw at a trip's start at 0 degC, above its steady draw, decaying
+            # with warmup_time_constant_s
+            "warmup_w_per_k": c["warmup_w_per_k"], "warmup_extra_w_at_0c": c["warmup_w_per_k"] * max(th[0], 0.0),
+            "warmup_time_constant_s": HEATER_WARMUP_S,
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
             "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),
         },
         vehicle_specific=True,
-        explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({_watts(p['aux_power_w_at_0c'])} at 0 degC, {_watts(p['aux_power_w_at_20c'])} at 20 degC above the constant load), also when standing; the baseline had a constant auxiliary load",
+        explanation=lambda p: f"cabin heating and cooling draw power that depends on the ambient temperature ({_watts(p['aux_power_w_at_0c'])} at 0 degC, {_watts(p['aux_power_w_at_20c'])} at 20 degC above the constant load), also when standing"
+        + (f"; a cold cabin draws {_watts(p['warmup_extra_w_at_0c'])} more at a trip's start (at 0 degC), fading over about {HEATER_WARMUP_S / 60:.0f} minutes" if (p.get("warmup_extra_w_at_0c") or 0.0) >= 50.0 else "")
+        + "; the baseline had a constant auxiliary load",
     ),
     Term(
         "air_density", _air_density, ("scale",), ((0.0, 3.0),), "trip", "temp_c",

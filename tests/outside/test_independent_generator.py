@@ -57,9 +57,14 @@ def test_air_density_beside_heaters_that_differ_by_vehicle(outside):
     assert list(by)[:2] == ["auxiliary_load", "air_density"], list(by)
     slope = by["auxiliary_load"].parameters["heating_w_per_k_by_vehicle"]
     truth = key["effect_parameters"]["auxiliary_load"]["by_vehicle"]
-    for vid, t in truth.items():  # (the generator's warm-up boost makes the first minutes' heating 25 % higher)
+    for vid, t in truth.items():
         assert slope[vid] == pytest.approx(t["heat_w_per_k"], rel=0.2), (vid, slope, t)
     assert max(slope, key=slope.get) == "BUS-04"
+    # the generator's heaters draw 25 % more at a trip's start, fading with 300 s: the start-up
+    # term takes it, so the steady slopes are not pulled up by it (fleet-wide: 0.25 of the mean slope)
+    warm = by["auxiliary_load"].parameters["warmup_w_per_k_by_vehicle"]
+    print("warm-up W/K", warm, "steady W/K", slope, "truth", {v: t["heat_w_per_k"] for v, t in truth.items()})
+    assert sum(warm.values()) == pytest.approx(0.25 * sum(t["heat_w_per_k"] for t in truth.values()), rel=0.35), warm
     p = by["air_density"].parameters
     pressure = 101325.0 * (1 - 2.25577e-5 * p["at_altitude_m"]) ** 5.25588  # standard atmosphere at the fleet's altitude
     assert p["rho_kg_m3_at_0c"] == pytest.approx(pressure / (287.05 * 273.15), rel=0.02)
