@@ -28,9 +28,14 @@ from pipeline.store.query import run_query
 DATA = Path(__file__).resolve().parents[2] / "shared" / "real_data" / "bmw_i3_tum"
 
 
-def aux_extra_w(temp_c: float, p: dict) -> float:
-    """The `auxiliary_load` term above the constant load (pipeline/diagnose/terms.py)."""
-    return p["heating_w_per_k"] * max(p["heating_below_c"] - temp_c, 0.0) + p["cooling_w_per_k"] * max(temp_c - p["cooling_above_c"], 0.0)
+def aux_extra_w(temp_c: float, p: dict, warm_share: float = 0.0) -> float:
+    """The `auxiliary_load` term above the constant load (pipeline/diagnose/terms.py), as a trip mean.
+
+    ``warm_share``: the trip's mean of exp(-t / warmup_time_constant_s), the heater start-up
+    term's weight over the trip (the hidden channel's trip mean holds the start-up draw too).
+    """
+    heating = max(p["heating_below_c"] - temp_c, 0.0)
+    return (p["heating_w_per_k"] + (p.get("warmup_w_per_k") or 0.0) * warm_share) * heating + p["cooling_w_per_k"] * max(temp_c - p["cooling_above_c"], 0.0)
 
 
 def main() -> None:
@@ -44,7 +49,7 @@ def main() -> None:
         truth = []
         for f in adapter.discover(args.data):
             frame = adapter.read_file(f)
-            truth.append(frame.select("trip_id", "aux_power_w", "ambient_temp_c"))
+            truth.append(frame.select("trip_id", "aux_power_w", "ambient_temp_c", "timestamp"))
             frame.with_columns(pl.lit(None, pl.Float64).alias("aux_power_w")).write_parquet(out / f"{f.stem}.parquet")
         adapter.read_vehicles(args.data).write_csv(out / "vehicles.csv")
         db = Path(tmp) / "hidden.duckdb"
@@ -56,7 +61,14 @@ def main() -> None:
     near = next((m for m in d.near_misses if m["effect"] == "auxiliary_load"), None)
     params = finding.parameters if finding else (near["parameters_if_accepted"] if near else None)
     source = "finding" if finding else ("closest candidate, not accepted" if near else "not found")
-    per = pl.concat(truth).group_by("trip_id").agg(pl.col("aux_power_w").mean().alias("measured_w"), pl.col("ambient_temp_c").mean().alias("temp_c")).sort("trip_id")
+    tau = (params or {}).get("warmup_time_constant_s") or 300.0
+    per = (
+        pl.concat(truth)
+        .with_columns(((pl.col("timestamp") - pl.col("timestamp").min().over("trip_id")).dt.total_milliseconds() / 1000.0).alias("t_s"))
+        .group_by("trip_id")
+        .agg(pl.col("aux_power_w").mean().alias("measured_w"), pl.col("ambient_temp_c").mean().alias("temp_c"), (-pl.col("t_s") / tau).exp().mean().alias("warm_share"))
+        .sort("trip_id")
+    )
     print(markdown_summary(d))
     refit = params.get("constant_aux_power_w_refit") if params else None
     print(f"\nauxiliary_load: {source}; constant auxiliary load identified by `fit` {const_w:.0f} W (it holds the mean heater power),"
@@ -66,8 +78,8 @@ def main() -> None:
     # diagnosis recovers is its term above the re-fitted constant, zero in its dead band.
     print(f"{'trip':10} {'temp C':>7} {'measured W':>11} {'recovered W':>12} {'error W':>8}")
     errs = []
-    for trip, measured, temp in per.iter_rows():
-        rec = aux_extra_w(temp, params) if params else 0.0
+    for trip, measured, temp, warm_share in per.iter_rows():
+        rec = aux_extra_w(temp, params, warm_share) if params else 0.0
         errs.append(rec - measured)
         print(f"{trip:10} {temp:>7.1f} {measured:>11.0f} {rec:>12.0f} {rec - measured:>+8.0f}")
     mae = sum(abs(e) for e in errs) / len(errs)
