@@ -77,7 +77,7 @@ DERIVED_SAMPLE_COLUMNS: dict[str, pl.DataType] = {
     "elapsed_s": pl.Float64(),  # seconds since trip start
     "dt_s": pl.Float64(),  # integration step to the next sample, 0 across gaps
     "speed_raw_kmh": pl.Float64(),  # logged speed after plausibility repair, before filtering
-    "speed_mps": pl.Float64(),  # zero-phase low-passed speed
+    "speed_mps": pl.Float64(),  # zero-phase low-passed speed, on GPS distance where the log's reads off (speed_scale_corrected)
     "accel_mps2": pl.Float64(),  # d(speed_mps)/dt
     "distance_m": pl.Float64(),  # cumulative travelled distance
     "heading_deg": pl.Float64(),  # course over ground, 0 = north, clockwise
