@@ -597,6 +597,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     remaining = list(TERMS)
     results, eligible, n_active_trips = [], [], {}
     energy_rejected: dict[str, tuple] = {}  # effect -> (result, MAPE before, after): see ENERGY_CHECK_P
+    offset_rejected: dict[str, tuple] = {}  # effect -> (result, W added, residual there, residual standing): see _cutoff_is_an_offset
     absorbed_alternatives: dict[str, set] = {}  # finding -> confusable candidates it left nothing to add
     def judged_against(term):
         """The held-out scheme a candidate is judged on, and the current model's score on it."""
@@ -608,6 +609,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     for _step in range(MAX_FINDINGS):
         results = []
         energy_rejected.clear()  # only the last round's rejections stand: earlier ones were judged beside a model since changed
+        offset_rejected.clear()
         sc_halves = sel.score(current, blocks, "halves", n_trips)
         for term in remaining:
             by_vehicle.discard(term.effect)
@@ -723,6 +725,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         # (before the pinned-heater and energy rules below, which may still move the pair's winner back)
         _confusable_tie(eligible, judged_against, metrics, EVIDENCE_FACTOR * p_best)
+        for r in [r for r in eligible if r[0].effect == "regen_low_speed_cutoff"]:
+            offset = _cutoff_is_an_offset(r, judged_against, blocks, block_v)
+            if offset is not None:
+                eligible.remove(r)
+                offset_rejected[r[0].effect] = (r, *offset)
+        if not eligible:
+            break
         standstill = _heater_absent_at_standstill(eligible, judged_against, blocks, block_v)
         if standstill is not None:
             standstill_evidence["rolling_temperature"] = standstill
@@ -943,6 +952,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     not_new = {item[0].effect for item in accepted} | {m["effect"] for m in dropped}
     energy_misses = [_energy_miss_entry(r, mb, ma) for eff, (r, mb, ma) in energy_rejected.items() if eff not in not_new]
+    energy_misses += [_offset_miss_entry(*v) for eff, v in offset_rejected.items() if eff not in not_new]
     listed = {m["effect"] for m in dropped + energy_misses}
     near_misses = dropped + energy_misses + [m for m in _near_misses(results if not eligible else [], current, rows, blocks, ctx, n_active_trips, aux_col) if m["effect"] not in listed]
 
@@ -1218,6 +1228,55 @@ def _dropped_entry(item, gain: float, null: float | None, why: str) -> dict:
         "effect": item[0].effect, "improvement_pct": round(gain, 2), "null_improvement_pct": None if null is None else round(null, 2),
         "p_value": None, "why_not": why + (f"; {edge}" if edge else ""), "parameters_if_accepted": {},
     }
+
+
+def _offset_miss_entry(result, added_w: float, resid_w: float, standing_w: float) -> dict:
+    """A near-miss entry for a regen cutoff whose residual is there at a standstill too (``_cutoff_is_an_offset``)."""
+    term, th, _grp, _after, gain, gain_null, pval = result
+    return {
+        "effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"),
+        "why_not": f"the residual it would take on braking below {th:g} km/h ({resid_w:.0f} W where it adds {added_w:.0f} W) is there where the same trips stand too "
+        f"({standing_w:.0f} W): an offset the model still misses (a load, a heater), not lost regeneration",
+        "parameters_if_accepted": {term.threshold_name: th} if term.threshold_name and isinstance(th, float) else {},
+    }
+
+
+CUTOFF_BRAKING_SHARE = 0.5
+"""Of what a regen cutoff adds on its braking blocks, at least this much must be residual there beyond
+the residual where the same trips stand."""
+
+
+def _cutoff_is_an_offset(result, judged_against, blocks, block_v: np.ndarray) -> tuple[float, float, float] | None:
+    """(W added, residual there, residual standing) when a regen cutoff candidate takes an offset, else None.
+
+    Lost regeneration below a speed shows only where the vehicle brakes below it; an offset the
+    model still misses (a heater drawing more on one vehicle than the fleet-wide term gives) is
+    there in every phase, where the vehicle stands too. On the blocks where the candidate adds
+    power (held-out: its prediction less the model's without it) the residual of the model
+    without it must exceed the standing residual of the same trips by ``CUTOFF_BRAKING_SHARE`` of
+    what it adds, over at least ``HEATER_STANDSTILL_MIN_S`` of standing on three trips. An outside
+    fleet's midibus, whose heater drew twice the fleet's: the cutoff added 1131 W on its blocks,
+    the residual there was 688 W and 591 W where the same trips stood (a false 18 km/h cutoff);
+    true cutoffs on four fleets: 473-2026 W there against 6-49 W standing.
+    """
+    term, _th, _grp, after, *_ = result
+    before = judged_against(term)[1]
+    added = after.pred - before.pred
+    ok = np.isfinite(blocks.y) & (blocks.fold >= 0) & np.isfinite(added) & np.isfinite(before.pred)
+    act = ok & (added > 50.0)
+    if not act.any():
+        return None
+    stand = ok & (block_v < STANDING_BLOCK_MPS) & np.isin(blocks.trip, np.unique(blocks.trip[act]))
+    if blocks.dur[stand].sum() < HEATER_STANDSTILL_MIN_S or np.unique(blocks.trip[stand]).size < 3:
+        return None
+    resid = blocks.y - before.pred
+    added_w = float(np.average(added[act], weights=blocks.dur[act]))
+    resid_w = float(np.average(resid[act], weights=blocks.dur[act]))
+    standing_w = float(np.average(resid[stand], weights=blocks.dur[stand]))
+    log.info("%-24s adds %.0f W on its blocks; the residual there is %.0f W, %.0f W where its trips stand", term.effect, added_w, resid_w, standing_w)
+    if resid_w - standing_w < CUTOFF_BRAKING_SHARE * added_w:
+        return added_w, resid_w, standing_w
+    return None
 
 
 def _energy_miss_entry(result, mape_before: float, mape_after: float) -> dict:

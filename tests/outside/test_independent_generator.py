@@ -151,3 +151,16 @@ def test_real_rotational_inertia_is_not_read_as_a_curb_mass(outside):
     truth = key["effect_parameters"]["rotational_inertia"]["factor_by_vehicle"].values()
     assert min(truth) - 0.01 < by["rotational_inertia"].parameters["mass_factor"] < max(truth) + 0.01
     assert CURB_MASS_NOTE not in by["rotational_inertia"].explanation
+
+
+def test_a_heater_offset_left_on_one_vehicle_is_not_read_as_a_regen_cutoff(outside):
+    """Heaters and regen caps that differ by vehicle. The heater stays one fleet-wide term (per
+    vehicle it is not consistently better on these trips), so the midibus, which heats twice as
+    hard, keeps a positive residual in every phase; an 18 km/h "cutoff" took its share on
+    braking below 18 km/h (p 1e-4). The residual there (688 W) was no larger than where the same
+    trips stand (591 W), which lost regeneration cannot explain: the cutoff is now a near miss
+    that says so, and the two real effects stand."""
+    d, _ = outside("--seed", "52", "--effects", "auxiliary_load,regen_power_limit")
+    assert {f.effect for f in d.findings} == {"auxiliary_load", "regen_power_limit"}, [f.effect for f in d.findings]
+    why = {m["effect"]: m["why_not"] for m in d.near_misses}
+    assert "where the same trips stand too" in why.get("regen_low_speed_cutoff", ""), d.near_misses
