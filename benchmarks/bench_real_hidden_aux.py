@@ -21,6 +21,7 @@ import polars as pl
 from pipeline import run
 from pipeline.diagnose.report import markdown_summary
 from pipeline.diagnose.run import diagnose
+from pipeline.diagnose.terms import _aux_w
 from pipeline.ingest.adapters import get_adapter
 from pipeline.models.fit import fit
 from pipeline.store.query import run_query
@@ -35,7 +36,7 @@ def aux_extra_w(temp_c: float, p: dict, warm_share: float = 0.0) -> float:
     term's weight over the trip (the hidden channel's trip mean holds the start-up draw too).
     """
     heating = max(p["heating_below_c"] - temp_c, 0.0)
-    return (p["heating_w_per_k"] + (p.get("warmup_w_per_k") or 0.0) * warm_share) * heating + p["cooling_w_per_k"] * max(temp_c - p["cooling_above_c"], 0.0)
+    return _aux_w(p, (p["heating_below_c"], p["cooling_above_c"]), temp_c) + (p.get("warmup_w_per_k") or 0.0) * warm_share * heating
 
 
 def main() -> None:

@@ -198,8 +198,9 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_fa
     # tunnel, where a logger dropout split the trip) there is nothing to bridge to: the profile
     # is held at its end value, grade 0. Evaluated there, the cubic pieces ran away: an outside
     # fleet's trips dipped to -6150 m and peaked at 4176 m, grade pinned at +-25 %.
-    covered = (d >= d[good].min()) & (d <= d[good].max())
-    d_in = np.clip(d, d[good].min(), d[good].max())
+    d_lo, d_hi = d[good].min(), d[good].max()
+    covered = (d >= d_lo) & (d <= d_hi)
+    d_in = np.clip(d, d_lo, d_hi)
     if x.size < 5:
         slope = np.polyfit(x, y, 1)[0] if x.size >= 2 else 0.0
         z_s = np.polyval(np.polyfit(x, y, 1), d_in) if x.size >= 2 else np.full(n, y.mean())
@@ -212,8 +213,8 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_fa
         spline = smoothing_spline(x, y, w, lam)
         z_s = spline(d_in)
         g = np.where(covered, np.clip(100.0 * spline.derivative()(d_in), -MAX_GRADE_PCT, MAX_GRADE_PCT), 0.0)
-        grid = np.arange(d[good].min(), d[good].max() + GRID_STEP_M, GRID_STEP_M)
-        profile = spline(np.minimum(grid, d[good].max()))
+        grid = np.arange(d_lo, d_hi + GRID_STEP_M, GRID_STEP_M)
+        profile = spline(np.minimum(grid, d_hi))
         dz = np.diff(profile)
         return GradeResult(g, z_s, float(dz[dz > 0].sum()), float(-dz[dz < 0].sum()), noise, n_bridged, True)
     dz = np.diff(np.asarray(z_s))

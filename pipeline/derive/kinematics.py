@@ -86,6 +86,11 @@ estimates (30 windows or more) stay within 0.6 % of 1 (curvature, GPS noise and 
 so a smaller "correction" would as likely add an error as remove one."""
 
 
+def _wrap_rad(dlon: np.ndarray) -> np.ndarray:
+    """A longitude difference [rad] into [-pi, pi): across the +-180 deg meridian."""
+    return (dlon + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, segment_id: np.ndarray) -> tuple[float, int]:
     """(GPS distance / integrated speed, windows used) over straight, moving 10 s windows.
 
@@ -123,11 +128,8 @@ def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray,
         known = (missing[win[:, -1] + 1] - missing[win[:, 0]]) == 0
         xs, ys = x[win], y[win]
         with np.errstate(invalid="ignore"):
-            def wrap(dlon):  # across +-180 deg of longitude
-                return (dlon + np.pi) % (2.0 * np.pi) - np.pi
-
-            steps = EARTH_RADIUS_M * np.hypot(np.diff(xs, axis=1), wrap(np.diff(ys, axis=1)) * np.cos(0.5 * (xs[:, 1:] + xs[:, :-1])))
-            chord = EARTH_RADIUS_M * np.hypot(xs[:, -1] - xs[:, 0], wrap(ys[:, -1] - ys[:, 0]) * np.cos(0.5 * (xs[:, -1] + xs[:, 0])))
+            steps = EARTH_RADIUS_M * np.hypot(np.diff(xs, axis=1), _wrap_rad(np.diff(ys, axis=1)) * np.cos(0.5 * (xs[:, 1:] + xs[:, :-1])))
+            chord = EARTH_RADIUS_M * np.hypot(xs[:, -1] - xs[:, 0], _wrap_rad(ys[:, -1] - ys[:, 0]) * np.cos(0.5 * (xs[:, -1] + xs[:, 0])))
             path = steps.sum(axis=1)
             travel = cum[win[:, -1]] - cum[win[:, 0]]
             use = known & (travel >= SPEED_SCALE_MIN_TRAVEL_M) & (path > 0) & (chord >= SPEED_SCALE_STRAIGHT * path)

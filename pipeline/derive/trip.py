@@ -58,7 +58,8 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     scale, n_windows = gps_speed_scale(
         t_s, v, np.where(unmeasured, np.nan, lat), np.where(unmeasured, np.nan, lon), frame["segment_id"].to_numpy()
     )
-    if n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
+    enough = n_windows >= SPEED_SCALE_MIN_WINDOWS
+    if enough and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
         # no tyre is that far off: a unit (mph as km/h) or a sensor fault, which the speed rules
         # above have already been applied to; said, not silently rescaled
         events.append(
@@ -67,7 +68,7 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
                 f"GPS travels {scale:.3f} times the distance the speed signal says over {n_windows} straight windows; speed kept as logged",
             )
         )
-    elif n_windows >= SPEED_SCALE_MIN_WINDOWS and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
+    elif enough and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
         # speed, acceleration and so distance and grade follow the tyre radius the logger assumed:
         # all are put on GPS distance (speed_raw_kmh keeps what the log said)
         frame = with_series(frame, speed_mps=frame["speed_mps"] * scale, speed_kmh=frame["speed_kmh"] * scale, accel_mps2=frame["accel_mps2"] * scale)

@@ -1232,12 +1232,19 @@ def _dropped_entry(item, gain: float, null: float | None, why: str) -> dict:
 
 def _offset_miss_entry(result, added_w: float, resid_w: float, standing_w: float) -> dict:
     """A near-miss entry for a regen cutoff whose residual is there at a standstill too (``_cutoff_is_an_offset``)."""
+    return _rejected_entry(
+        result,
+        f"the residual it would take on braking below {result[1]:g} km/h ({resid_w:.0f} W where it adds {added_w:.0f} W) is there where the same trips stand too "
+        f"({standing_w:.0f} W): an offset the model still misses (a load, a heater), not lost regeneration",
+    )
+
+
+def _rejected_entry(result, why: str) -> dict:
+    """A near-miss entry for a candidate a rule of the round turned away, with its threshold."""
     term, th, _grp, _after, gain, gain_null, pval = result
     return {
         "effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"),
-        "why_not": f"the residual it would take on braking below {th:g} km/h ({resid_w:.0f} W where it adds {added_w:.0f} W) is there where the same trips stand too "
-        f"({standing_w:.0f} W): an offset the model still misses (a load, a heater), not lost regeneration",
-        "parameters_if_accepted": {term.threshold_name: th} if term.threshold_name and isinstance(th, float) else {},
+        "why_not": why, "parameters_if_accepted": {term.threshold_name: th} if term.threshold_name and isinstance(th, float) else {},
     }
 
 
@@ -1259,21 +1266,17 @@ def _cutoff_is_an_offset(result, judged_against, blocks, block_v: np.ndarray) ->
     the residual there was 688 W and 591 W where the same trips stood (a false 18 km/h cutoff);
     true cutoffs on four fleets: 473-2026 W there against 6-49 W standing.
     """
-    term, _th, _grp, after, *_ = result
-    before = judged_against(term)[1]
-    added = after.pred - before.pred
-    ok = np.isfinite(blocks.y) & (blocks.fold >= 0) & np.isfinite(added) & np.isfinite(before.pred)
+    added, resid, ok = _added_and_residual(result, judged_against, blocks)
     act = ok & (added > 50.0)
     if not act.any():
         return None
     stand = ok & (block_v < STANDING_BLOCK_MPS) & np.isin(blocks.trip, np.unique(blocks.trip[act]))
     if blocks.dur[stand].sum() < HEATER_STANDSTILL_MIN_S or np.unique(blocks.trip[stand]).size < 3:
         return None
-    resid = blocks.y - before.pred
     added_w = float(np.average(added[act], weights=blocks.dur[act]))
     resid_w = float(np.average(resid[act], weights=blocks.dur[act]))
     standing_w = float(np.average(resid[stand], weights=blocks.dur[stand]))
-    log.info("%-24s adds %.0f W on its blocks; the residual there is %.0f W, %.0f W where its trips stand", term.effect, added_w, resid_w, standing_w)
+    log.info("%-24s adds %.0f W on its blocks; the residual there is %.0f W, %.0f W where its trips stand", result[0].effect, added_w, resid_w, standing_w)
     if resid_w - standing_w < CUTOFF_BRAKING_SHARE * added_w:
         return added_w, resid_w, standing_w
     return None
@@ -1281,13 +1284,11 @@ def _cutoff_is_an_offset(result, judged_against, blocks, block_v: np.ndarray) ->
 
 def _energy_miss_entry(result, mape_before: float, mape_after: float) -> dict:
     """A near-miss entry for a candidate the trip-energy check (ENERGY_CHECK_P) turned away."""
-    term, th, _grp, _after, gain, gain_null, pval = result
-    edge = _grid_edge_note(term, th)
-    return {
-        "effect": term.effect, "improvement_pct": round(gain, 2), "null_improvement_pct": round(gain_null, 2), "p_value": float(f"{pval:.3g}"),
-        "why_not": f"beats its null at p = {pval:.2g} only, and would make the held-out trip energies worse (MAPE {mape_before:.2f} -> {mape_after:.2f} %)" + (f"; {edge}" if edge else ""),
-        "parameters_if_accepted": {term.threshold_name: th} if term.threshold_name and isinstance(th, float) else {},
-    }
+    edge = _grid_edge_note(result[0], result[1])
+    return _rejected_entry(
+        result,
+        f"beats its null at p = {result[6]:.2g} only, and would make the held-out trip energies worse (MAPE {mape_before:.2f} -> {mape_after:.2f} %)" + (f"; {edge}" if edge else ""),
+    )
 
 
 def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_col: dict, top: int = 3) -> list[dict]:
@@ -1564,6 +1565,15 @@ HEATER_STANDSTILL_MIN_S = 300.0
 HEATER_STANDSTILL_SHARE = 0.3
 
 
+def _added_and_residual(result, judged_against, blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per block, held out: the power a candidate adds (its prediction less the model's without
+    it), the residual of the model without it, and where both are known on a fitted block."""
+    before = judged_against(result[0])[1]
+    added = result[3].pred - before.pred
+    ok = np.isfinite(blocks.y) & (blocks.fold >= 0) & np.isfinite(added) & np.isfinite(before.pred)
+    return added, blocks.y - before.pred, ok
+
+
 def _heater_absent_at_standstill(eligible: list, judged_against, blocks, block_v: np.ndarray) -> tuple[float, float] | None:
     """Name a cold rolling loss before a heater that the standing vehicle does not draw.
 
@@ -1583,15 +1593,13 @@ def _heater_absent_at_standstill(eligible: list, judged_against, blocks, block_v
     rival = next((r for r in eligible[1:] if r[0].effect == "rolling_temperature"), None)
     if rival is None:
         return None
-    top = eligible[0]
-    before = judged_against(top[0])[1]
-    added = top[3].pred - before.pred
-    use = np.isfinite(blocks.y) & (blocks.fold >= 0) & np.isfinite(added) & np.isfinite(before.pred) & (block_v < STANDING_BLOCK_MPS) & (added > 50.0)
+    added, resid, ok = _added_and_residual(eligible[0], judged_against, blocks)
+    use = ok & (block_v < STANDING_BLOCK_MPS) & (added > 50.0)
     if blocks.dur[use].sum() < HEATER_STANDSTILL_MIN_S or np.unique(blocks.trip[use]).size < 3:
         return None
     w = blocks.dur[use]
     heater_w = float(np.average(added[use], weights=w))
-    resid_w = float(np.average((blocks.y - before.pred)[use], weights=w))
+    resid_w = float(np.average(resid[use], weights=w))
     log.info("auxiliary_load at standstill: adds %.0f W, the residual there is %.0f W (%.0f s standing)", heater_w, resid_w, w.sum())
     if resid_w < HEATER_STANDSTILL_SHARE * heater_w:
         eligible.remove(rival)

@@ -420,7 +420,7 @@ TERMS: tuple[Term, ...] = (
             "heating_below_c": th[0], "cooling_above_c": th[1],
             # the heater's extra draw at a trip's start at 0 degC, above its steady draw, decaying
             # with warmup_time_constant_s
-            "warmup_w_per_k": c.get("warmup_w_per_k", 0.0), "warmup_extra_w_at_0c": c.get("warmup_w_per_k", 0.0) * max(th[0], 0.0),
+            "warmup_w_per_k": c["warmup_w_per_k"], "warmup_extra_w_at_0c": c["warmup_w_per_k"] * max(th[0], 0.0),
             "warmup_time_constant_s": HEATER_WARMUP_S,
             "constant_aux_power_w": ctx.get("aux_w", float("nan")),
             "constant_aux_power_w_by_vehicle": ctx.get("aux_w_by_vehicle", {}),

@@ -489,7 +489,7 @@ def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing
     unknown = _unidentified_parameters(term, th, ["heating_w_per_k"])
     assert set(unknown) == {"heating_w_per_k", "aux_power_w_at_0c"}
     assert _unidentified_thresholds(term, unknown) == ["heating_below_c"]
-    p = term.parameters({"heating_w_per_k": 0.0, "cooling_w_per_k": 80.0}, th, {"aux_w": 500.0, "aux_w_by_vehicle": {}})
+    p = term.parameters({"heating_w_per_k": 0.0, "cooling_w_per_k": 80.0, "warmup_w_per_k": 0.0}, th, {"aux_w": 500.0, "aux_w_by_vehicle": {}})
     p.update(dict.fromkeys([*unknown, "heating_below_c"]))
     text = term.explanation(p) + "; " + _unidentified_note(term, th, unknown, np.array([24.5, 31.0]))
     assert "unknown at 0 degC" in text and "coldest sample with battery data is 24.5 degC" in text
