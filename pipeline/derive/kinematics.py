@@ -92,7 +92,20 @@ def _wrap_rad(dlon: np.ndarray) -> np.ndarray:
 
 
 def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, segment_id: np.ndarray) -> tuple[float, int]:
-    """(GPS distance / integrated speed, windows used) over straight, moving 10 s windows.
+    """(GPS distance / integrated speed, windows used) over straight, moving 10 s windows; see ``gps_speed_windows``.
+
+    >>> t = np.arange(0.0, 600.0)
+    >>> lat = 48.0 + np.arange(600.0) * 15.0 / 111_195.0  # due north at 15 m/s
+    >>> r, n = gps_speed_scale(t, np.full(600, 15.0 / 1.02), lat, np.full(600, 11.0), np.zeros(600, int))
+    >>> round(r, 3), n
+    (1.02, 59)
+    """
+    chord, travel, n = gps_speed_windows(t_s, speed_mps, lat_deg, lon_deg, segment_id)
+    return (chord / travel if n else float("nan")), n
+
+
+def gps_speed_windows(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, segment_id: np.ndarray) -> tuple[float, float, int]:
+    """(summed GPS chord [m], summed integrated speed [m], windows used) over straight, moving 10 s windows.
 
     A wheel-speed signal is only as right as the tyre radius the vehicle assumes: worn,
     under-inflated or non-standard tyres put every speed, distance and road-load power off
@@ -100,13 +113,9 @@ def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray,
     says on every trip). GPS positions are an independent measure of distance. Each
     segment is cut into consecutive windows of ``SPEED_SCALE_WINDOW_S``; a window is used
     when every position in it is known, it covers ``SPEED_SCALE_MIN_TRAVEL_M`` and it is
-    straight (``SPEED_SCALE_STRAIGHT``). NaN with no usable window.
-
-    >>> t = np.arange(0.0, 600.0)
-    >>> lat = 48.0 + np.arange(600.0) * 15.0 / 111_195.0  # due north at 15 m/s
-    >>> r, n = gps_speed_scale(t, np.full(600, 15.0 / 1.02), lat, np.full(600, 11.0), np.zeros(600, int))
-    >>> round(r, 3), n
-    (1.02, 59)
+    straight (``SPEED_SCALE_STRAIGHT``). The sums, not their ratio, are returned so that the
+    windows of several trips of one vehicle can be pooled (``pipeline.models.speed_scale``).
+    (0, 0, 0) with no usable window.
     """
     t = np.asarray(t_s, float)
     v = np.asarray(speed_mps, float)
@@ -136,10 +145,10 @@ def gps_speed_scale(t_s: np.ndarray, speed_mps: np.ndarray, lat_deg: np.ndarray,
         chords.append(chord[use])
         travels.append(travel[use])
     if not chords or not sum(c.size for c in chords):
-        return float("nan"), 0
+        return 0.0, 0.0, 0
     chord, travel = np.concatenate(chords), np.concatenate(travels)
     # A window far off the trip's own ratio is a held, frozen or jumping position, not the
     # speed's scale; the ratio of sums over the rest keeps GPS noise's telescoping.
     ratio = chord / travel
     keep = np.abs(ratio - np.median(ratio)) <= SPEED_SCALE_MAX_WINDOW_ERROR * np.median(ratio)
-    return float(chord[keep].sum() / travel[keep].sum()), int(keep.sum())
+    return float(chord[keep].sum()), float(travel[keep].sum()), int(keep.sum())

@@ -20,7 +20,7 @@ from pipeline.derive.kinematics import (
     SPEED_SCALE_STEP_S,
     SPEED_SCALE_TOLERANCE,
     distance_m,
-    gps_speed_scale,
+    gps_speed_windows,
     heading_deg,
 )
 from pipeline.derive.style import style_metrics
@@ -32,6 +32,10 @@ class DerivedTrip:
     frame: pl.DataFrame
     grade: GradeResult
     events: list[CleaningEvent]
+    speed_scale: float = 1.0  # factor the speed was put on GPS distance by (1 when left as logged)
+    gps_chord_m: float = 0.0  # the GPS check's windows (gps_speed_windows), measured with the speed as logged:
+    gps_travel_m: float = 0.0  # pooled per vehicle by the models (pipeline.models.speed_scale)
+    gps_windows: int = 0
 
 
 def _float_nan(col: pl.Series) -> np.ndarray:
@@ -55,9 +59,11 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         if a == 0 or b == filled.size or t_s[b] - t_s[a - 1] > SPEED_SCALE_STEP_S:
             unmeasured[a:b] = True
     unmeasured |= frame["flag_speed_repaired"].to_numpy()  # nor is an interpolated speed a measured one
-    scale, n_windows = gps_speed_scale(
+    chord_m, travel_m, n_windows = gps_speed_windows(
         t_s, v, np.where(unmeasured, np.nan, lat), np.where(unmeasured, np.nan, lon), frame["segment_id"].to_numpy()
     )
+    scale = chord_m / travel_m if n_windows else float("nan")
+    applied = 1.0
     enough = n_windows >= SPEED_SCALE_MIN_WINDOWS
     if enough and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
         # no tyre is that far off: a unit (mph as km/h) or a sensor fault, which the speed rules
@@ -73,6 +79,7 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         # all are put on GPS distance (speed_raw_kmh keeps what the log said)
         frame = with_series(frame, speed_mps=frame["speed_mps"] * scale, speed_kmh=frame["speed_kmh"] * scale, accel_mps2=frame["accel_mps2"] * scale)
         v = frame["speed_mps"].to_numpy()
+        applied = scale
         events.append(
             CleaningEvent(
                 "speed_scale_corrected", "repaired", frame.height,
@@ -98,7 +105,7 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         grade_pct=pl.Series(g.grade_pct),
         battery_power_w=frame["battery_voltage_v"] * frame["battery_current_a"],
     )
-    return DerivedTrip(out, g, events)
+    return DerivedTrip(out, g, events, applied, chord_m, travel_m, n_windows)
 
 
 def _share_by_distance(frame: pl.DataFrame, column: str, levels: tuple[str, ...], step_m: np.ndarray) -> dict[str, float | None]:
@@ -177,6 +184,10 @@ def summarise_trip(derived: DerivedTrip, has_battery_data: bool, sample_rate_hz:
         "soc_end_pct": soc_last,
         "drive_mode": mode,
         "aux_power_mean_w": float(aux.mean()) if aux.null_count() < aux.len() else None,
+        "speed_scale": derived.speed_scale,
+        "gps_chord_m": derived.gps_chord_m,
+        "gps_travel_m": derived.gps_travel_m,
+        "gps_windows": derived.gps_windows,
     }
     row.update(_share_by_distance(f, "road_surface", ROAD_SURFACES, step_m))
     row.update(_share_by_distance(f, "road_condition", ROAD_CONDITIONS, step_m))

@@ -40,6 +40,11 @@ from pipeline.diagnose.terms import (
 )
 from pipeline.models.baseline import PARAMETER_NAMES, VehicleParameters, baseline_wheel_power_w
 from pipeline.models.powertrain import battery_power_from_wheel_w
+from pipeline.models.speed_scale import (
+    apply_speed_factors,
+    trip_speed_factors,
+    vehicle_speed_scales,
+)
 from pipeline.store import db as store
 
 log = logging.getLogger(__name__)
@@ -136,7 +141,10 @@ def _load(db_path: Path):
     con = store.connect_readonly(db_path)
     try:
         samples = con.sql(SAMPLE_QUERY).pl()
-        trips = con.sql("select vehicle_id, trip_id, has_battery_data, energy_kwh_measured from trips order by vehicle_id, trip_id").pl()
+        trips = con.sql("select * from trips order by vehicle_id, trip_id").pl()
+        # the speeds `evpipe fit` modelled: trips ingested as logged on their vehicle's GPS scale
+        samples = apply_speed_factors(samples, trip_speed_factors(trips, vehicle_speed_scales(trips)))
+        trips = trips.select("vehicle_id", "trip_id", "has_battery_data", "energy_kwh_measured")
         params = con.sql("select vehicle_id, parameter, value, source from vehicle_parameters").pl() if _has_table(con, "vehicle_parameters") else pl.DataFrame()
         # fit's own baseline predictions (out of fold): the report's baseline is the one SQL users see
         stored = (

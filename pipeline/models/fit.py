@@ -2,7 +2,9 @@
 
 The flow, in order:
 
-1. read trips, vehicles and samples from the published database;
+1. read trips, vehicles and samples from the published database, and put the
+   trips ingested with their speed as logged on their vehicle's pooled GPS
+   scale where it has one (``speed_scale.py``, table ``speed_calibration``);
 2. assign every trip with battery data to one of ``folds`` groups
    (``sklearn.model_selection.GroupKFold``-style, by trip);
 3. for each fold: identify each vehicle's blank baseline parameters on the
@@ -40,6 +42,11 @@ from pipeline.models.baseline import (
     parameters_from_vehicle_row,
 )
 from pipeline.models.identify import BOUNDS, IdentificationResult, block_index, identify_vehicle
+from pipeline.models.speed_scale import (
+    apply_speed_factors,
+    trip_speed_factors,
+    vehicle_speed_scales,
+)
 from pipeline.store import db as store
 from pipeline.store.paths import predictions_dir
 
@@ -285,11 +292,19 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
         out = FitSummary(fit_id, trips.height, int(trips["has_battery_data"].sum()), samples.height)
         if trips.height == 0:
             raise ValueError(f"{db_path}: no trips to fit (run `evpipe ingest` first)")
+        calibration = vehicle_speed_scales(trips)
+        samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))
+        for r in calibration.filter(pl.col("status") == "applied").iter_rows(named=True):
+            out.warnings.append(
+                f"{r['vehicle_id']}: speed {abs(r['speed_scale'] - 1.0) * 100:.1f} % {'short of' if r['speed_scale'] > 1 else 'beyond'} GPS distance over "
+                f"{r['gps_windows']} straight windows of its {r['n_trips']} trips: {r['n_trips_scaled']} trips ingested as logged modelled on speed x {r['speed_scale']:.4f}"
+            )
         tables = _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out)
+        tables["speed_calibration"] = calibration.with_columns(fit_id=pl.lit(fit_id, pl.Int64))
         pred_folder = predictions_dir(db_path) / f"fit_{fit_id}"
         _write_predictions(pred_folder, tables.pop("sample_predictions"))
         with store.publish(db_path) as wcon:
-            for name in ("vehicle_parameters", "trip_predictions", "trip_model_stats", "model_summary", "regression_coefficients", "battery_fits"):
+            for name in ("vehicle_parameters", "trip_predictions", "trip_model_stats", "model_summary", "regression_coefficients", "battery_fits", "speed_calibration"):
                 wcon.execute(f"delete from {name}")
                 frame = tables[name]
                 if frame.height:

@@ -50,5 +50,16 @@ create table if not exists trips (
     hard_brake_share_pct        double,
     idle_share_pct              double,
     mean_moving_speed_kmh       double,
+    speed_scale                 double,             -- factor speed was put on GPS distance by at ingest (1 = as logged; derive/kinematics.py)
+    gps_chord_m                 double,             -- the GPS speed check's straight 10 s windows, with the speed as logged:
+    gps_travel_m                double,             --   summed GPS chord and integrated speed, pooled per vehicle by `evpipe fit`
+    gps_windows                 integer,            --   (table speed_calibration); 0 windows when the trip had none
     primary key (vehicle_id, trip_id)
 );
+
+-- Databases made before the GPS speed check's sums were kept: the columns are added empty
+-- (null: such trips count as having no windows until they are ingested again).
+alter table trips add column if not exists speed_scale double;
+alter table trips add column if not exists gps_chord_m double;
+alter table trips add column if not exists gps_travel_m double;
+alter table trips add column if not exists gps_windows integer;

@@ -95,3 +95,21 @@ create table if not exists battery_fits (
     warnings                varchar,
     fit_id                  bigint
 );
+
+-- speed_calibration: each vehicle's wheel speed against GPS distance, pooled over its trips'
+-- straight 10 s windows (pipeline/models/speed_scale.py). Where status = 'applied', the trips
+-- the ingest left as logged (trips.speed_scale = 1) are modelled on speed x speed_scale by
+-- `evpipe fit` and `evpipe diagnose`; the samples keep what the ingest stored.
+-- Grain: vehicle_id.
+create table if not exists speed_calibration (
+    fit_id              bigint not null,
+    vehicle_id          varchar not null,
+    n_trips             integer,
+    gps_windows         bigint,     -- straight 10 s windows over all its trips
+    gps_chord_km        double,     -- their summed GPS chord
+    gps_travel_km       double,     -- and the distance the logged speed integrates to over them
+    speed_scale         double,     -- gps_chord_km / gps_travel_km
+    n_trips_own_scale   integer,    -- trips the ingest put on their own GPS scale (left as they are)
+    n_trips_scaled      integer,    -- trips modelled on this vehicle's scale
+    status              varchar     -- applied | within_tolerance | too_few_windows | implausible
+);
