@@ -14,6 +14,7 @@ from dashboards import ids
 from dashboards.figures import explorer as figures
 from dashboards.pages.common import BLANK_FIGURE, empty_outputs
 from dashboards.queries import explorer as queries
+from pipeline.derive.kinematics import SPEED_SCALE_MAX_CORRECTION
 
 PATH = "/trips"
 TITLE = "Trip explorer"
@@ -126,6 +127,21 @@ def _fmt(x, spec: str, unit: str = "") -> str:
     return f"{format(float(x), spec)}{' ' + unit if unit else ''}"
 
 
+def speed_scale_text(s: dict) -> str:
+    """How the trip's speed stands against GPS distance, at ingest and in the models (README "Speed against GPS distance")."""
+    own, chord, travel = s.get("speed_scale"), s.get("gps_chord_m"), s.get("gps_travel_m")
+    if own is None:
+        return "not recorded (ingested before the check was kept)"
+    if own != 1.0:
+        return f"put on GPS distance at ingest (x {own:.4f})"
+    if travel and chord and abs(chord / travel - 1.0) > SPEED_SCALE_MAX_CORRECTION:
+        return f"as logged (GPS travels x {chord / travel:.3f}: no tyre is that far off; flagged, kept)"
+    vehicle, status = s.get("vehicle_speed_scale"), s.get("vehicle_speed_status")
+    if status == "applied" and vehicle is not None:
+        return f"as logged; the models use the vehicle's GPS scale (x {vehicle:.4f}, table speed_calibration)"
+    return "as logged" + (f" (vehicle: {status.replace('_', ' ')})" if status else "")
+
+
 def summary_rows(s: dict) -> list[dict]:
     """The trip summary as (quantity, value) rows; units in the quantity."""
     soc = "—" if s["soc_start_pct"] is None else f"{s['soc_start_pct']:.1f} -> {_fmt(s['soc_end_pct'], '.1f')}"
@@ -148,6 +164,7 @@ def summary_rows(s: dict) -> list[dict]:
         ("hard acceleration / braking [% of time]", f"{_fmt(s['hard_accel_share_pct'], '.1f')} / {_fmt(s['hard_brake_share_pct'], '.1f')}"),
         ("idle [% of time]", _fmt(s["idle_share_pct"], ".1f")),
         ("cleaning rules applied", str(s["n_cleaning_rules"])),
+        ("speed against GPS distance", speed_scale_text(s)),
     ]
     return [{"quantity": q, "value": v} for q, v in rows]
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import parse_qs
 
+import duckdb
 import polars as pl
 
 from dashboards.queries.common import database_ready, frame, query, session
@@ -77,10 +78,16 @@ def trip_data(db_path: Path, trip_key: str) -> TripData:
         summary = read("explorer_trip")
         if summary.height == 0:
             return TripData(trip_key, None, pl.DataFrame(), pl.DataFrame(), pl.DataFrame())
+        row = summary.to_dicts()[0]
+        try:  # a database published before the table existed has none: nothing to say then
+            scale = frame(con, "explorer_speed_scale", [key[0]])
+        except duckdb.CatalogException:
+            scale = pl.DataFrame()
+        row.update(scale.to_dicts()[0] if scale.height else {"vehicle_speed_scale": None, "vehicle_speed_status": None})
         # Samples and each model's power are read apart and joined here: one three-way join
         # in DuckDB cost ~75 ms for a 62 000-sample trip, the three reads and these joins ~45 ms.
         samples = read("explorer_samples")
         for name in ("explorer_modelled", "explorer_diagnosed"):
             samples = samples.join(read(name), on="sample_index", how="left")
         samples = samples.sort("sample_index")
-        return TripData(trip_key, summary.to_dicts()[0], read("explorer_models"), read("explorer_events"), samples)
+        return TripData(trip_key, row, read("explorer_models"), read("explorer_events"), samples)

@@ -142,8 +142,11 @@ def _load(db_path: Path):
     try:
         samples = con.sql(SAMPLE_QUERY).pl()
         trips = con.sql("select * from trips order by vehicle_id, trip_id").pl()
-        # the speeds `evpipe fit` modelled: trips ingested as logged on their vehicle's GPS scale
-        samples = apply_speed_factors(samples, trip_speed_factors(trips, vehicle_speed_scales(trips)))
+        # the speeds `evpipe fit` modelled (its stored baseline is compared with): trips ingested as
+        # logged on their vehicle's GPS scale, as the fit's table speed_calibration says
+        stored_cal = con.sql("select vehicle_id, speed_scale, status from speed_calibration").pl() if _has_table(con, "speed_calibration") else None
+        calibration = stored_cal if stored_cal is not None and stored_cal.height else vehicle_speed_scales(trips)
+        samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))
         trips = trips.select("vehicle_id", "trip_id", "has_battery_data", "energy_kwh_measured")
         params = con.sql("select vehicle_id, parameter, value, source from vehicle_parameters").pl() if _has_table(con, "vehicle_parameters") else pl.DataFrame()
         # fit's own baseline predictions (out of fold): the report's baseline is the one SQL users see
@@ -801,12 +804,13 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     changed, dropped_any = True, False
     first_effect = accepted[0][0].effect if accepted else None  # accepted against the base alone
     dropped: list[dict] = []  # for the report's "not accepted": taken by the forward search, then dropped
-    regen_scale = sel.Group("base:regen_scale", block_cols(st.regen_battery_w[:, None]), np.array([-0.3]), np.array([0.3]))
+    # per vehicle: it stands for each vehicle's table regen efficiency being off, which is a vehicle's
+    regen_scale = sel.expand_by_vehicle(sel.Group("base:regen_scale", block_cols(st.regen_battery_w[:, None]), np.array([-0.3]), np.array([0.3])), bveh)
     while changed and accepted:
         changed = False
         scheme = _scheme(current)  # both sides judged alike, or a per-trip term would look useless
         full = sel.score(current, blocks, scheme, n_trips)
-        full_scaled = None  # the model beside a fleet-wide regen scale, scored once a regen limit asks
+        full_scaled = None  # the model beside a regen scale per vehicle, scored once a regen limit asks
         # the model without each term, and its score: shared by both tests below
         leave_out = [(w, sel.score(w, blocks, scheme, n_trips)) for w in ([gg for gg in current if gg is not item[2]] for item in accepted)]
         for i, item in enumerate(accepted):
@@ -844,7 +848,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             # of margin, below 1.25 x the null.
             why = ""
             if term.effect in REGEN_LIMITS:
-                # A regen limit must also beat its null beside a fleet-wide scale of the recovery:
+                # A regen limit must also beat its null beside a scale of each vehicle's recovery:
                 # where the baseline recovers a few % too much at every speed (an outside
                 # generator: 5-10 %), a 24 km/h "cutoff" losing 28 % of it took a slice of that.
                 if full_scaled is None:
@@ -854,7 +858,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 null_s = sel.gain_pct(sc_s, sel.score([*without, regen_scale, null_group(term, th)], blocks, scheme, n_trips))
                 log.info("backward pass: %-24s beside a regen scale: gain %.2f %%  null %.2f %%", term.effect, gain_s, null_s)
                 if gain_s - max(null_s, 0.0) <= sel.MIN_MARGIN_PCT:
-                    why = f"accepted at first, but a fleet-wide scale of the regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): read it as the table's regen efficiency being off"
+                    why = f"accepted at first, but a scale of each vehicle's regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): read it as the table's regen efficiency being off"
             if why:
                 pass  # the first rule that fails names the reason
             elif gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
@@ -1733,6 +1737,26 @@ def _note_mass_signature(findings: list, period_s: float = 1.0, moving_speed_mps
                 f"; logged every {period_s:.1f} s, it is also what the speed changes between samples leave unseen (their losses through "
                 "the drivetrain grow with speed), so on logs this slow read it with care"
             )
+    rs = by.get("rolling_speed")
+    if rs is not None and inertia is not None and rs.parameters.get("speed_coefficient_per_kmh", 1.0) < MASS_LIKE_ROLLING_SPEED_PER_KMH:
+        # the same mass signature, its rolling part taken by a small speed-dependent Cr instead: once
+        # rolling_speed was tested over every trip driven above 30 km/h (not only above 72), the 6 %
+        # light table fleet gave rolling_speed 0.0008 per km/h beside an inertia of 1.058
+        extra = 100.0 * (inertia.parameters["mass_factor"] - 1.0)
+        note = (
+            f"; with rotational_inertia ({extra:.1f} % more mass in acceleration) and a rise of Cr with speed a fraction of a tyre's "
+            f"(000 eq. (3): 1/160 per km/h), this is also the signature of a curb mass about {extra:.0f} % above the vehicle table's "
+            "(a driver or fixed load left out), which raises rolling and acceleration power alike: check the table's curb_mass_kg "
+            "before reading either term as tyre or drivetrain physics"
+        )
+        rs.explanation += note
+        if not inertia_noted and note not in inertia.explanation:
+            inertia.explanation += note
+
+
+MASS_LIKE_ROLLING_SPEED_PER_KMH = 0.5 / 160.0
+"""A rolling_speed coefficient below half the tyre value of seed 000 eq. (3), beside an inertia, is noted as
+a possible curb mass error: a mass 6 % above the table's gave 0.0008 per km/h."""
 
 
 def _remaining_where(locations: pl.DataFrame) -> str:

@@ -387,11 +387,19 @@ TERMS: tuple[Term, ...] = (
         ),
     ),
     Term(
-        "regen_soc_limit", _soc_limit, ("share_lost",), ((0.0, 1.2),), "trip", "soc_pct",
+        # loses at least half the recovery above its threshold, as the cutoff below its own: a limit is
+        # a limit (an outside wind fleet took 5 % of the regeneration above 94.5 % SOC as one, its
+        # threshold's interval spanning 79.5-95.5 %); a true fade over a few % of SOC fits a share near 1
+        "regen_soc_limit", _soc_limit, ("share_lost",), ((0.5, 1.2),), "trip", "soc_pct",
         grid=tuple(float(x) / 2 for x in range(160, 197)), threshold_name="soc_threshold_pct",
         active=lambda st, s: (~st.traction) & (np.nan_to_num(st.soc_pct, nan=-1.0) > s),
         parameters=lambda c, th, ctx: {"soc_threshold_pct": th, "share_of_regen_lost": c["share_lost"]},
-        explanation=lambda p: f"regeneration is limited above {p['soc_threshold_pct']:g} % SOC ({100 * p['share_of_regen_lost']:.0f} % of it lost); the baseline recovered at any charge",
+        explanation=lambda p: (
+            f"regeneration is limited above {p['soc_threshold_pct']:g} % SOC ({100 * p['share_of_regen_lost']:.0f} % of it lost); the baseline recovered at any charge"
+            if not p["share_of_regen_lost"] >= 1.005  # as printed: 100 % or less
+            else f"regeneration stops above {p['soc_threshold_pct']:g} % SOC; the baseline recovered at any charge (the fitted share lost, "
+            f"{p['share_of_regen_lost']:.2f}, is more than all of it: the baseline's predicted recovery there is that much short of what was lost)"
+        ),
     ),
     Term(
         "regen_power_limit", _power_cap, ("share_lost",), ((0.5, 1.2),), "shift", "columns",
@@ -458,8 +466,11 @@ TERMS: tuple[Term, ...] = (
         explanation=lambda p: f"rolling resistance rises in the cold (Cr {p['cr_at_0c']:.4f} at 0 degC vs {p['cr_at_20c']:.4f} at 20 degC, seed 001 eq. (8)); the baseline kept Cr constant",
     ),
     Term(
+        # it acts wherever the vehicle rolls; its p is taken over the trips with some driving above
+        # 30 km/h, where the speed part is a fifth of the rolling power or more (a gate at 20 m/s,
+        # 72 km/h, left a city bus and a delivery van no trip to test: p = 1 at a 3.8 % gain)
         "rolling_speed", _rolling_speed, ("scale",), ((0.0, 3.0),), "shift", "v",
-        active=lambda st, _: st.v > 20.0,
+        active=lambda st, _: st.v > 30.0 / 3.6,
         parameters=lambda c, th, ctx: {"speed_coefficient_per_kmh": c["scale"] / 160.0},
         explanation=lambda p: f"rolling resistance grows with speed, Cr (1 + {p['speed_coefficient_per_kmh']:.5f} v[km/h]) (seed 000 eq. (3)); the baseline kept it constant",
     ),

@@ -57,8 +57,10 @@ create table if not exists trips (
     primary key (vehicle_id, trip_id)
 );
 
--- Databases made before the GPS speed check's sums were kept: the columns are added empty
--- (null: such trips count as having no windows until they are ingested again).
+-- Databases made before the GPS speed check's sums were kept: the columns are added empty. Such
+-- trips (null) are left out of the vehicle's pooled scale and never rescaled by it: whether the
+-- ingest already put them on their own scale is not recorded. A trip whose content changes is
+-- ingested again and gets them; to refresh them all, ingest the logs into a new database.
 alter table trips add column if not exists speed_scale double;
 alter table trips add column if not exists gps_chord_m double;
 alter table trips add column if not exists gps_travel_m double;

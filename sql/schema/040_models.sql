@@ -111,5 +111,5 @@ create table if not exists speed_calibration (
     speed_scale         double,     -- gps_chord_km / gps_travel_km
     n_trips_own_scale   integer,    -- trips the ingest put on their own GPS scale (left as they are)
     n_trips_scaled      integer,    -- trips modelled on this vehicle's scale
-    status              varchar     -- applied | within_tolerance | too_few_windows | implausible
+    status              varchar     -- applied | own_scales_only | within_tolerance | too_few_windows | implausible
 );

@@ -343,3 +343,23 @@ def test_a_trip_replaced_after_the_fit_shows_no_stale_predictions(tmp_path):
     assert explorer_outputs(db, "v0/t0", "grade")[2]  # untouched trips keep theirs
     fit(db)
     assert explorer_outputs(db, "v0/t1", "grade")[2]
+
+
+def test_the_summary_says_how_the_speed_stands_against_gps(analysed_db, trip_keys, every_trip):
+    """Exact-speed fleet: every trip as logged, its vehicle's pooled scale within tolerance (fitted)."""
+    for key in trip_keys:
+        summary = every_trip[key][1]
+        text = dict((r["quantity"], r["value"]) for r in summary)["speed against GPS distance"]
+        assert text.startswith("as logged"), (key, text)
+        assert "within tolerance" in text or "too few windows" in text, (key, text)
+
+
+def test_speed_scale_text_for_each_case():
+    from dashboards.pages.explorer import speed_scale_text
+
+    base = {"gps_chord_m": 1000.0, "gps_travel_m": 1000.0, "vehicle_speed_scale": 0.985, "vehicle_speed_status": "applied"}
+    assert speed_scale_text({**base, "speed_scale": None}).startswith("not recorded")
+    assert speed_scale_text({**base, "speed_scale": 0.9871}) == "put on GPS distance at ingest (x 0.9871)"
+    assert "models use the vehicle's GPS scale (x 0.9850" in speed_scale_text({**base, "speed_scale": 1.0})
+    assert "flagged, kept" in speed_scale_text({**base, "speed_scale": 1.0, "gps_chord_m": 1609.0})
+    assert speed_scale_text({**base, "speed_scale": 1.0, "vehicle_speed_status": None, "vehicle_speed_scale": None}) == "as logged"

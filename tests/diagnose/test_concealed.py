@@ -393,8 +393,9 @@ def test_payload_beside_rotational_inertia_says_their_common_level_cannot_be_tol
 def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     """No concealed effect, but the vehicle table's curb masses 6 % low (a driver or a fixed load
     left out): the extra mass raises rolling and acceleration power alike. The terms that come
-    back (rotational inertia of about the missing 6 %, a powertrain loss in proportion to speed)
-    must say that they are also that signature, so nobody reads them as drivetrain physics."""
+    back (rotational inertia of about the missing 6 %, a powertrain loss in proportion to speed or
+    a small rise of Cr with speed) must say that they are also that signature, so nobody reads
+    them as drivetrain or tyre physics."""
     from pipeline import run
     from pipeline.diagnose.run import diagnose
     from pipeline.simulate import SimulationConfig, simulate_fleet
@@ -407,9 +408,11 @@ def test_a_curb_mass_too_low_in_the_table_is_named_as_such(tmp_path):
     run.ingest(sim.out_dir, db, progress=False)
     d = diagnose(db)
     by = {f.effect: f for f in d.findings}
-    assert {"powertrain_loss", "rotational_inertia"} <= set(by), list(by)
+    # the rolling part comes back as a speed-only powertrain loss or as a small rise of Cr with speed
+    speed_term = "powertrain_loss" if "powertrain_loss" in by else "rolling_speed"
+    assert {speed_term, "rotational_inertia"} <= set(by), list(by)
     assert by["rotational_inertia"].parameters["mass_factor"] == pytest.approx(1.06, abs=0.02)
-    assert "signature of a curb mass about 6 % above the vehicle table's" in by["powertrain_loss"].explanation, by["powertrain_loss"].explanation
+    assert "signature of a curb mass about 6 % above the vehicle table's" in by[speed_term].explanation, by[speed_term].explanation
     # the inertia's own test against a per-vehicle extra mass says it, with the vehicles' shares
     text = by["rotational_inertia"].explanation
     assert "cannot tell it apart from a curb mass above the vehicle table's" in text and text.count("curb_mass_kg") == 1, text
@@ -450,7 +453,7 @@ def _regen_cap_without_share_floor():
 def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(tmp_path, monkeypatch):
     """No concealed effect, but the table's regen efficiencies 0.05 too high: the baseline
     recovers too much in every braking. A regen power cap free to lose part of the recovery above
-    it took the hardest of it (accepted before); beside a fleet-wide scale of the recovered power it
+    it took the hardest of it (accepted before); beside a scale of each vehicle's recovered power it
     no longer beats its null, so it is dropped and listed with that reason (an outside generator's
     spurious cutoff beside a heater went the same way). With the cap's share floor (it loses at
     least half), no regen limit is found in the first place."""
@@ -471,7 +474,7 @@ def test_a_regen_limit_that_a_regen_efficiency_error_explains_is_not_a_finding(t
     d = diagnose(db)
     assert not {f.effect for f in d.findings} & {"regen_low_speed_cutoff", "regen_soc_limit", "regen_power_limit"}, [f.effect for f in d.findings]
     missed = {m["effect"]: m["why_not"] for m in d.near_misses}
-    assert "fleet-wide scale of the regenerated power explains it as well" in missed.get("regen_power_limit", ""), d.near_misses
+    assert "a scale of each vehicle's regenerated power explains it as well" in missed.get("regen_power_limit", ""), d.near_misses
 
 
 def test_a_summer_fleet_without_heating_data_explains_itself_instead_of_crashing():
@@ -545,21 +548,34 @@ def test_report_wording_of_cutoff_trade_off_rolling_per_vehicle_and_unexplained_
     assert "heading" not in where  # no bin holds more than its share
 
 
-def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path):
+def test_a_term_taken_first_that_a_later_finding_replaces_is_dropped(tmp_path, monkeypatch):
     """Logged at 0.5 Hz, a concealed rolling_speed: the forward search took powertrain_loss first
     (gain 16.4 % against 6.0 % for its null, the smaller p over trips), then rolling_speed. Beside
     rolling_speed the powertrain loss keeps 0.14 % of the squared error (above the 0.1 % margin,
     so the old backward pass kept it) but its per-trip improvements are no longer consistent
     (p 0.23): every finding must still pass the forward rule as if added last. The dropped term is listed as not accepted, and
-    rolling_speed's evidence is the one measured without it."""
+    rolling_speed's evidence is the one measured without it.
+
+    Since rolling_speed's p is taken over every trip driven above 30 km/h (it was: above 72 km/h
+    only), it is taken first here and the case no longer arises on its own; the backward pass is
+    tested with the old gate, which recreates it."""
+    import dataclasses
+
     from pipeline import run
+    from pipeline.diagnose import run as diagnose_run
     from pipeline.diagnose.report import markdown_summary
     from pipeline.diagnose.run import diagnose
+    from pipeline.diagnose.terms import TERMS
     from pipeline.simulate import SimulationConfig, simulate_fleet
 
     sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=3, sample_rate_hz=0.5, conceal=("rolling_speed",)))
     db = tmp_path / "fleet.duckdb"
     run.ingest(sim.out_dir, db, progress=False)
+    d = diagnose(db)
+    assert [f.effect for f in d.findings] == ["rolling_speed"]
+    assert not [m for m in d.near_misses if m["effect"] == "powertrain_loss" and "accepted at first" in m["why_not"]]
+    old_gate = tuple(dataclasses.replace(t, active=lambda st, _: st.v > 20.0) if t.effect == "rolling_speed" else t for t in TERMS)
+    monkeypatch.setattr(diagnose_run, "TERMS", old_gate)
     d = diagnose(db)
     assert [f.effect for f in d.findings] == ["rolling_speed"]
     truth = json.loads((sim.truth_dir / "concealed.json").read_text())["effects"][0]["parameters"]["speed_coefficient_per_kmh"]
