@@ -136,9 +136,9 @@ def speed_scale_text(s: dict) -> str:
         return f"put on GPS distance at ingest (x {own:.4f})"
     if travel and chord and abs(chord / travel - 1.0) > SPEED_SCALE_MAX_CORRECTION:
         return f"as logged (GPS travels x {chord / travel:.3f}: no tyre is that far off; flagged, kept)"
-    vehicle, status = s.get("vehicle_speed_scale"), s.get("vehicle_speed_status")
-    if status == "applied" and vehicle is not None:
-        return f"as logged; the models use the vehicle's GPS scale (x {vehicle:.4f}, table speed_calibration)"
+    factor, status = s.get("model_speed_factor"), s.get("vehicle_speed_status")
+    if factor is not None and factor != 1.0:
+        return f"as logged; the models use the vehicle's GPS scale (x {factor:.4f}, table speed_calibration)"
     return "as logged" + (f" (vehicle: {status.replace('_', ' ')})" if status else "")
 
 

@@ -18,6 +18,7 @@ import duckdb
 import polars as pl
 
 from dashboards.queries.common import database_ready, frame, query, session
+from pipeline.models.speed_scale import trip_speed_factors
 
 TIMEOUT_S = 10.0
 """A trip's queries are interrupted after this long (a stuck read must not hold a Dash worker)."""
@@ -84,6 +85,9 @@ def trip_data(db_path: Path, trip_key: str) -> TripData:
         except duckdb.CatalogException:
             scale = pl.DataFrame()
         row.update(scale.to_dicts()[0] if scale.height else {"vehicle_speed_scale": None, "vehicle_speed_status": None})
+        # the factor the models put this trip's speed on, by the models' own rule
+        calibration = pl.DataFrame({"vehicle_id": [key[0]], "speed_scale": [row["vehicle_speed_scale"]], "status": [row["vehicle_speed_status"]]})
+        row["model_speed_factor"] = trip_speed_factors(summary, calibration)["speed_factor"][0]
         # Samples and each model's power are read apart and joined here: one three-way join
         # in DuckDB cost ~75 ms for a 62 000-sample trip, the three reads and these joins ~45 ms.
         samples = read("explorer_samples")

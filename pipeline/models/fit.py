@@ -294,7 +294,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
             raise ValueError(f"{db_path}: no trips to fit (run `evpipe ingest` first)")
         calibration = vehicle_speed_scales(trips)
         samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))
-        for r in calibration.filter((pl.col("status") == "applied") & (pl.col("n_trips_scaled") > 0)).iter_rows(named=True):
+        for r in calibration.filter(pl.col("status") == "applied").iter_rows(named=True):  # (applied: some trip is rescaled)
             out.warnings.append(
                 f"{r['vehicle_id']}: speed {abs(r['speed_scale'] - 1.0) * 100:.1f} % {'short of' if r['speed_scale'] > 1 else 'beyond'} GPS distance over "
                 f"{r['gps_windows']} straight windows of its {r['n_trips']} trips: {r['n_trips_scaled']} trips ingested as logged modelled on speed x {r['speed_scale']:.4f}"

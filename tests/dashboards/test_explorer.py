@@ -357,9 +357,9 @@ def test_the_summary_says_how_the_speed_stands_against_gps(analysed_db, trip_key
 def test_speed_scale_text_for_each_case():
     from dashboards.pages.explorer import speed_scale_text
 
-    base = {"gps_chord_m": 1000.0, "gps_travel_m": 1000.0, "vehicle_speed_scale": 0.985, "vehicle_speed_status": "applied"}
+    base = {"gps_chord_m": 1000.0, "gps_travel_m": 1000.0, "vehicle_speed_scale": 0.985, "vehicle_speed_status": "applied", "model_speed_factor": 0.985}
     assert speed_scale_text({**base, "speed_scale": None}).startswith("not recorded")
     assert speed_scale_text({**base, "speed_scale": 0.9871}) == "put on GPS distance at ingest (x 0.9871)"
     assert "models use the vehicle's GPS scale (x 0.9850" in speed_scale_text({**base, "speed_scale": 1.0})
     assert "flagged, kept" in speed_scale_text({**base, "speed_scale": 1.0, "gps_chord_m": 1609.0})
-    assert speed_scale_text({**base, "speed_scale": 1.0, "vehicle_speed_status": None, "vehicle_speed_scale": None}) == "as logged"
+    assert speed_scale_text({**base, "speed_scale": 1.0, "vehicle_speed_status": None, "vehicle_speed_scale": None, "model_speed_factor": 1.0}) == "as logged"
