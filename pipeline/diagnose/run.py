@@ -46,6 +46,7 @@ from pipeline.models.speed_scale import (
     vehicle_speed_scales,
 )
 from pipeline.store import db as store
+from pipeline.store.sample_files import require_samples
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +143,7 @@ def _load(db_path: Path):
     try:
         samples = con.sql(SAMPLE_QUERY).pl()
         trips = con.sql("select * from trips order by vehicle_id, trip_id").pl()
+        require_samples(db_path, trips)
         # the speeds `evpipe fit` modelled (its stored baseline is compared with): trips ingested as
         # logged on their vehicle's GPS scale, as the fit's table speed_calibration says
         stored_cal = con.sql("select vehicle_id, speed_scale, status from speed_calibration").pl() if _has_table(con, "speed_calibration") else None

@@ -49,6 +49,7 @@ from pipeline.models.speed_scale import (
 )
 from pipeline.store import db as store
 from pipeline.store.paths import predictions_dir
+from pipeline.store.sample_files import require_samples
 
 log = logging.getLogger(__name__)
 
@@ -292,6 +293,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
         out = FitSummary(fit_id, trips.height, int(trips["has_battery_data"].sum()), samples.height)
         if trips.height == 0:
             raise ValueError(f"{db_path}: no trips to fit (run `evpipe ingest` first)")
+        require_samples(db_path, trips)
         calibration = vehicle_speed_scales(trips)
         samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))
         for r in calibration.filter(pl.col("status") == "applied").iter_rows(named=True):  # (applied: some trip is rescaled)

@@ -83,6 +83,27 @@ def write_samples(folder: Path, frame: pl.DataFrame, vehicle_id: str, trip_id: s
     return rel
 
 
+def require_samples(db_path: Path, trips: pl.DataFrame) -> None:
+    """Raise ``FileNotFoundError`` naming the folder when any trip's samples file is gone.
+
+    The samples live beside the database (``fleet.samples/``), not in it: a
+    database copied or moved without that folder still lists its trips, and a
+    model fitted on it would see trips without a sample. Said plainly, once,
+    instead of an index error deep in a fit.
+    """
+    from pipeline.store.paths import samples_dir
+
+    folder = samples_dir(db_path)
+    gone = [(v, t, f) for v, t, f in trips.select("vehicle_id", "trip_id", "samples_file").iter_rows() if not (folder / f).is_file()]
+    if gone:
+        v, t, f = gone[0]
+        where = f"the folder {folder} is missing" if not folder.is_dir() else f"e.g. {v}/{t}: {folder / f}"
+        raise FileNotFoundError(
+            f"{db_path}: {len(gone)} of {trips.height} trips have no samples file ({where}); a database is copied or moved "
+            f"together with its {folder.name}/ and {db_path.stem}.predictions/ folders, or re-ingested from its logs"
+        )
+
+
 def remove_orphans(folder: Path, referenced: set[str]) -> int:
     """Delete Parquet files no trip refers to (left by replaced content or a killed run)."""
     folder = Path(folder)

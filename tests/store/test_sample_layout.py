@@ -29,3 +29,28 @@ def test_samples_are_hive_partitioned_and_pruned_by_vehicle(tmp_path):
     plan = con.execute(f"explain analyze select count(*) from read_parquet('{glob}', hive_partitioning = true) where vehicle_id = 'v0'").fetchall()[0][1]
     n_v0 = sum(f.startswith("vehicle_id=v0/") for f in files)
     assert f"Scanning Files: {n_v0}/8" in plan
+
+
+def test_a_database_moved_without_its_samples_folder_is_refused_by_name(tmp_path):
+    """fit and diagnose name the missing folder instead of failing on empty arrays (an IndexError before)."""
+    import shutil
+
+    import pytest
+
+    from pipeline.diagnose.run import diagnose
+    from pipeline.models.fit import fit
+
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(write_fleet(tmp_path / "logs", n_files=2), db, progress=False)
+    moved = tmp_path / "elsewhere" / "fleet.duckdb"
+    moved.parent.mkdir()
+    shutil.copy(db, moved)  # the database file alone
+    for step in (fit, diagnose):
+        with pytest.raises(FileNotFoundError, match=r"4 of 4 trips have no samples file \(the folder .*elsewhere/fleet\.samples is missing\)"):
+            step(moved)
+    # one file gone from a complete folder is named by its trip
+    shutil.copytree(samples_dir(db), samples_dir(moved))
+    gone = next(samples_dir(moved).rglob("*.parquet"))
+    gone.unlink()
+    with pytest.raises(FileNotFoundError, match=r"1 of 4 trips have no samples file \(e\.g\. v\d/"):
+        fit(moved)
