@@ -31,7 +31,7 @@ def report_dict(d) -> dict:
                 "parameters": f.parameters,
                 "heldout_before": f.before,
                 "heldout_after": f.after,
-                "evidence": {"null_improvement_pct": f.null_gain_pct, "p_value": f.p_value, "improvement_pct": f.gain_pct, "indistinguishable_from": f.alternatives, "intervals_95pct": f.intervals},
+                "evidence": {"null_improvement_pct": f.null_gain_pct, "p_value": f.p_value, "improvement_pct": f.gain_pct, "indistinguishable_from": f.alternatives, "intervals_95pct": f.intervals, "improvement_by_vehicle": getattr(f, "by_vehicle", {})},
             }
             for f in d.findings
         ],
@@ -56,6 +56,18 @@ def _parameter_text(params: dict, intervals: dict) -> str:
             ci = intervals.get(name)
             parts.append(f"`{name}` = {_num(v)}" + (f" ({_num(ci[0])} to {_num(ci[1])})" if ci else ""))
     return "; ".join(parts)
+
+
+def _by_vehicle_line(by_vehicle: dict) -> list[str]:
+    """The evidence vehicle by vehicle, largest share first (at most 8 vehicles named)."""
+    if not by_vehicle:
+        return []
+    items = sorted(by_vehicle.items(), key=lambda kv: -(kv[1]["share_of_improvement_pct"] or 0.0))
+    shown = ", ".join(
+        f"{vid} {f['improvement_pct']:.1f} %" + (f" ({round(f['share_of_improvement_pct']) or 0:.0f} % of the gain)" if f["share_of_improvement_pct"] is not None else "") for vid, f in items[:8]
+    )
+    more = f", ... ({len(items)} vehicles; the JSON report has every one)" if len(items) > 8 else ""
+    return [f"- by vehicle, held-out gain on its own trips (of its own squared error): {shown}{more}"]
 
 
 def markdown_summary(d) -> str:
@@ -100,6 +112,7 @@ def markdown_summary(d) -> str:
             f"- parameters{' (95 % interval)' if x.intervals else ' (no interval: see the explanation)' if x.effect == 'wind' else ''}: {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
             f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
+            *_by_vehicle_line(getattr(x, "by_vehicle", {})),
             "",
         ]
     if d.findings:

@@ -116,6 +116,9 @@ class Finding:
     gain_pct: float
     p_value: float
     alternatives: list[str] = field(default_factory=list)
+    # vehicle -> held-out gain on its own trips (% of its own squared error) and its share of the
+    # fleet's gain (%): which vehicles the evidence comes from (``gain_by_vehicle``)
+    by_vehicle: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -905,12 +908,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # old one: it is measured again in rank order, each finding against the ones above it (a
     # few-trip term keeps its permutation p, which a signed-rank test cannot reach).
     prefix = [gg for gg in current if gg.name.startswith("base:")]
+    trip_vehicle = np.array([k.split("/")[0] for k in trip_keys])
+    by_vehicle_of: dict[int, dict] = {}  # id(group) -> the finding's held-out gain vehicle by vehicle
     for i, item in enumerate(accepted):
         before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
+        term, th = item[0], item[1]
+        scheme = _scheme_for(term, prefix)
+        sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
+        by_vehicle_of[id(item[2])] = gain_by_vehicle(sc_b, sc_a, trip_vehicle)
         if dropped_any or moved_any:
-            term, th = item[0], item[1]
-            scheme = _scheme_for(term, prefix)
-            sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
             few = n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS  # keeps its permutation null and p
             null = item[4] if few else sel.gain_pct(sc_b, sel.score([*prefix, null_group(term, th)], blocks, scheme, n_trips))
             pval = item[5] if few else sel.p_value(sc_b, sc_a, acting_trips(term, th))
@@ -1084,11 +1090,15 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 f"; it improves the held-out power fit (RMSE {before_m['power_rmse_w']:.0f} -> {after_m['power_rmse_w']:.0f} W)"
                 f" but not the trip energies (MAPE {before_m['trip_energy_mape_pct']:.2f} -> {after_m['trip_energy_mape_pct']:.2f} %)"
             )
+        by_vehicle = by_vehicle_of.get(id(grp), {})
+        if carried := _carried_by_note(by_vehicle, grp.vehicles is not None):
+            explanation += "; " + carried
         findings.append(
             Finding(
                 effect=term.effect, rank=rank, explanation=explanation, parameters=_round(params_), intervals=intervals,
                 share_pct=round(share, 1), where=_where(term, th), trips=top, before=before_m, after=after_m,
                 null_gain_pct=round(gain_null, 2), gain_pct=round(gain, 2), p_value=float(f"{pval:.3g}"), alternatives=alternatives,
+                by_vehicle=by_vehicle,
             )
         )
 
@@ -1219,6 +1229,56 @@ def _context(vp: dict[str, VehicleParameters], st: State) -> dict:
         "cr_by_vehicle": {vid: float(p.rolling_coefficient) for vid, p in sorted(vp.items())},
         "altitude_m": float(np.median(z)) if z.size else 0.0,
     }
+
+
+def gain_by_vehicle(before: sel.Score, after: sel.Score, trip_vehicle: np.ndarray) -> dict:
+    """Per vehicle, a finding's held-out gain on its trips: % of its own squared error, and its share of the fleet's gain [%].
+
+    The fleet's squared error is a sum over vehicles, and one vehicle's 10 s power error can be
+    several times another's (an outside fleet's 13 t city bus, about 7 kW, beside a car's 1-2
+    kW): a fleet-wide term is then accepted on what it does for that vehicle. These figures say
+    so. Empty for a one-vehicle fleet; a vehicle with no held-out battery trip is left out.
+
+    >>> s = lambda t: sel.Score(float(t.sum()), np.asarray(t, float), np.zeros(0))
+    >>> gain_by_vehicle(s(np.array([100.0, 100.0, 4.0])), s(np.array([60.0, 80.0, 4.0])), np.array(["bus", "bus", "car"]))
+    {'bus': {'improvement_pct': 30.0, 'share_of_improvement_pct': 100.0}, 'car': {'improvement_pct': 0.0, 'share_of_improvement_pct': 0.0}}
+    """
+    vehicles = np.unique(trip_vehicle)
+    if vehicles.size < 2:
+        return {}
+    total = before.sse - after.sse
+    out = {}
+    for vid in vehicles.tolist():
+        mine = trip_vehicle == vid
+        b, a = float(before.trip_sse[mine].sum()), float(after.trip_sse[mine].sum())
+        if b <= 0:
+            continue
+        out[vid] = {"improvement_pct": round(100.0 * (b - a) / b, 2), "share_of_improvement_pct": round(100.0 * (b - a) / total, 1) if total > 0 else None}
+    return out
+
+
+CARRIED_BY_SHARE_PCT = 80.0
+"""A finding whose held-out gain comes this much from one vehicle says so (``_carried_by_note``)."""
+OWN_GAIN_NONE_PCT = 0.5
+"""A vehicle whose own squared error the finding cuts by less than this shows no sign of it."""
+
+
+def _carried_by_note(by_vehicle: dict, per_vehicle: bool) -> str:
+    """The sentence for a fleet-wide finding that rests on one vehicle, naming those that show nothing of it.
+
+    A per-vehicle term has its own coefficients for every vehicle (``_by_vehicle_note`` speaks
+    for them); a fleet-wide one gives every vehicle the parameters fitted mostly on one.
+    """
+    if per_vehicle or len(by_vehicle) < 2:
+        return ""
+    top, fig = max(by_vehicle.items(), key=lambda kv: kv[1]["share_of_improvement_pct"] or 0.0)
+    if (fig["share_of_improvement_pct"] or 0.0) < CARRIED_BY_SHARE_PCT:
+        return ""
+    quiet = [vid for vid, f in by_vehicle.items() if vid != top and f["improvement_pct"] < OWN_GAIN_NONE_PCT]
+    text = f"{fig['share_of_improvement_pct']:.0f} % of the held-out gain is on {top}'s trips ({fig['improvement_pct']:.1f} % of its own error)"
+    if quiet:
+        text += f"; on {', '.join(quiet)} it improves the held-out error by under {OWN_GAIN_NONE_PCT:g} %, so the parameters are {top}'s and the data do not show whether {'these vehicles share' if len(quiet) > 1 else 'that vehicle shares'} them"
+    return text
 
 
 def _scheme(groups) -> str:
