@@ -92,6 +92,19 @@ def _intervals_by_rank(report: dict) -> dict[int, dict]:
     return {f.get("rank"): (f.get("evidence") or {}).get("intervals_95pct") or {} for f in report.get("findings") or []}
 
 
+def _by_vehicle_by_rank(report: dict) -> dict[int, dict]:
+    return {f.get("rank"): (f.get("evidence") or {}).get("improvement_by_vehicle") or {} for f in report.get("findings") or []}
+
+
+def _by_vehicle_text(by_vehicle: dict) -> str:
+    """Each vehicle's held-out gain on its own trips, largest share of the fleet's gain first."""
+    items = sorted(by_vehicle.items(), key=lambda kv: -(kv[1].get("share_of_improvement_pct") or 0.0))
+    return "; ".join(
+        f"{vid} {_num(f.get('improvement_pct'))} % of its own error" + (f" ({round(f['share_of_improvement_pct']) or 0:.0f} % of the gain)" if f.get("share_of_improvement_pct") is not None else "")
+        for vid, f in items
+    )
+
+
 def findings_rows(findings, report: dict) -> list[dict]:
     """DataTable rows of the findings, numbers as stored (rounded for reading)."""
     intervals = _intervals_by_rank(report)
@@ -178,6 +191,7 @@ def finding_detail(finding: dict | None, report: dict):
         return [html.P("Select a finding to see its parameters and to ring its trips and bins in the plots.", style={"color": "#555"})]
     params = _json(finding["parameters_json"], {})
     intervals = _intervals_by_rank(report).get(finding["rank"], {})
+    by_vehicle = _by_vehicle_by_rank(report).get(finding["rank"], {})
     trips = _json(finding["location_trips_json"], [])
     alternatives = _json(finding["alternatives_json"], [])
     rows = []
@@ -209,6 +223,7 @@ def finding_detail(finding: dict | None, report: dict):
                 f"power RMSE {_num(finding['heldout_before_power_rmse_w'])} → {_num(finding['heldout_after_power_rmse_w'])} W.",
             ]
         ),
+        *([html.P([html.Strong("By vehicle (held-out gain on its own trips): "), _by_vehicle_text(by_vehicle)])] if by_vehicle else []),
         html.P([html.Strong("Cannot be told apart from: "), ", ".join(alternatives) if alternatives else "none (the data separates it from every confusable effect)"]),
     ]
 

@@ -166,3 +166,22 @@ def test_finding_detail_lists_per_trip_payload_intervals():
     assert "payload_kg_by_trip [EV01/T001]" in text and "427" in text and "577" in text
     row2 = text.split("payload_kg_by_trip [EV01/T002]")[1][:200]
     assert "340" in row2 and "—" in row2  # a trip without an interval shows none
+
+
+def test_finding_detail_says_which_vehicles_the_gain_is_on():
+    """The report's improvement_by_vehicle shows in the detail, largest share first; a one-vehicle report shows no line."""
+    import json as _json
+
+    from dashboards.pages.diagnosis import finding_detail
+
+    finding = {
+        "rank": 1, "effect": "regen_low_speed_cutoff", "explanation": "no regen below 18.5 km/h", "location_where": "braking", "share_of_residual_energy_pct": 24.0,
+        "parameters_json": _json.dumps({"cutoff_speed_kmh": 18.5}), "location_trips_json": "[]", "alternatives_json": "[]",
+        "null_improvement_pct": 1.6, "improvement_pct": 6.6, "p_value": 0.0077,
+        "heldout_before_mape_pct": 2.35, "heldout_after_mape_pct": 0.77, "heldout_before_power_rmse_w": 3722.0, "heldout_after_power_rmse_w": 3597.0,
+    }
+    by_vehicle = {"CAR1": {"improvement_pct": 3.3, "share_of_improvement_pct": 0.4}, "BUS1": {"improvement_pct": 6.8, "share_of_improvement_pct": 100.2}, "VAN1": {"improvement_pct": -1.3, "share_of_improvement_pct": -0.6}}
+    text = str(finding_detail(finding, {"findings": [{"rank": 1, "evidence": {"improvement_by_vehicle": by_vehicle}}]}))
+    line = "BUS1 6.8 % of its own error (100 % of the gain); CAR1 3.3 % of its own error (0 % of the gain); VAN1 -1.3 % of its own error (-1 % of the gain)"
+    assert "By vehicle (held-out gain on its own trips): " in text and line in text, text
+    assert "By vehicle" not in str(finding_detail(finding, {"findings": [{"rank": 1, "evidence": {}}]}))
