@@ -41,6 +41,59 @@ def has_battery_channels(voltage_v: np.ndarray, current_a: np.ndarray) -> bool:
     return bool(np.isfinite(voltage_v).any() and np.isfinite(current_a).any())
 
 
+UNUSABLE_SHARE = 0.2
+"""Out of range on more than this share of a trip's samples, a battery channel is in other units
+(or broken), not glitching: interpolating between the few good samples would invent the rest."""
+
+
+def battery_channels_unusable(voltage_v: np.ndarray, current_a: np.ndarray) -> CleaningEvent | None:
+    """The event that drops a trip's battery channels when one is mostly out of range; None when usable.
+
+    An outside trial logged one trip's current in mA: 65 % of its samples beyond 2000 A were
+    "repaired" by interpolation, the trip kept 143 kWh measured on a 37 kWh pack, and `fit`'s
+    held-out maximum error went to 99 %. Such a trip is kept as one logged without battery data
+    (every model predicts it, none is fitted on it), and the detail says what the units look like.
+    """
+    u, i = np.asarray(voltage_v, float), np.asarray(current_a, float)
+    both = np.isfinite(u) & np.isfinite(i)
+    n = int(both.sum())
+    if n == 0:
+        return None
+    reasons = []
+    out_i = np.abs(i[both]) > CURRENT_MAX_A
+    if out_i.mean() > UNUSABLE_SHARE:
+        med = float(np.median(np.abs(i[both])))
+        hint = f"; in mA? divided by 1000 the median |I| would be {med / 1000:.1f} A" if med / 1000 <= CURRENT_MAX_A else ""
+        reasons.append(f"|current| above {CURRENT_MAX_A:g} A on {out_i.mean():.0%} of the samples (median |I| {med:.0f} A{hint})")
+    out_u = (u[both] < VOLTAGE_MIN_V) | (u[both] > VOLTAGE_MAX_V)
+    if out_u.mean() > UNUSABLE_SHARE:
+        med = float(np.median(u[both]))
+        hint = "; in mV?" if med > VOLTAGE_MAX_V and VOLTAGE_MIN_V <= med / 1000 <= VOLTAGE_MAX_V else "; a cell's voltage, not the pack's?" if 0 < med < VOLTAGE_MIN_V else ""
+        reasons.append(f"voltage outside {VOLTAGE_MIN_V:g}-{VOLTAGE_MAX_V:g} V on {out_u.mean():.0%} of the samples (median {med:.4g} V{hint})")
+    if not reasons:
+        return None
+    return CleaningEvent(
+        "battery_units_implausible", "nulled", n,
+        "; ".join(reasons) + ": battery voltage and current dropped (too many to repair), the trip kept as one logged without them",
+    )
+
+
+def soc_as_percent(soc_pct: np.ndarray) -> tuple[np.ndarray, list[CleaningEvent]]:
+    """SOC logged as a fraction (0-1 over the whole trip) scaled to percent, with an event.
+
+    The contract's SOC is in percent; a whole trip at or below 1 % is a fraction (a car that low
+    stops within minutes), and read as percent it sends every SOC band, the SOC-limit test and
+    the battery model's Voc(SOC) to the empty end.
+    """
+    soc = np.asarray(soc_pct, float)
+    good = np.isfinite(soc)
+    if good.sum() < 10 or soc[good].min() < 0.0 or soc[good].max() > 1.0:
+        return soc, []
+    return soc * 100.0, [
+        CleaningEvent("soc_fraction_scaled", "repaired", int(good.sum()), f"SOC between {soc[good].min():.3g} and {soc[good].max():.3g} over the whole trip: a fraction, scaled to percent")
+    ]
+
+
 def clean_voltage_current(voltage_v, current_a, t_s, period_s) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[CleaningEvent]]:
     """Null and interpolate outliers; returns (voltage, current, repaired mask, events)."""
     u = np.asarray(voltage_v, dtype=float).copy()

@@ -108,17 +108,22 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     events += ev
 
     u, i = _col("battery_voltage_v"), _col("battery_current_a")
+    soc_in, ev = battery.soc_as_percent(_col("soc_pct"))
+    events += ev
     has_battery = battery.has_battery_channels(u, i)
+    if has_battery and (ev_units := battery.battery_channels_unusable(u, i)) is not None:
+        events.append(ev_units)
+        has_battery = False
     batt_repaired = np.zeros(trip.height, bool)
     if has_battery:
         u, i, batt_repaired, ev = battery.clean_voltage_current(u, i, t_s, period)
         events += ev
-        i, ev = battery.check_current_sign(i, v_mps, accel, _col("soc_pct"), dt_s)
+        i, ev = battery.check_current_sign(i, v_mps, accel, soc_in, dt_s)
         events += ev
     else:
         u[:] = np.nan
         i[:] = np.nan
-    soc, ev = battery.clean_soc(_col("soc_pct"), i if has_battery else None, dt_s)
+    soc, ev = battery.clean_soc(soc_in, i if has_battery else None, dt_s)
     events += ev
     temp, ev = battery.clean_temperature(_col("ambient_temp_c"), t_s)
     events += ev

@@ -58,6 +58,28 @@ def _parameter_text(params: dict, intervals: dict) -> str:
     return "; ".join(parts)
 
 
+def _absorbed_by_identification(identified: set[str]) -> str:
+    """What parameters identified from the data can hide: effects of the same shape as their terms.
+
+    Identified on the very trips being diagnosed, a road-load parameter takes in whatever of a
+    left-out effect looks like its own term (an outside trial with the vehicle table blank: a
+    rolling resistance rising 0.6 % per km/h went into Cr and CdA, and nothing was found).
+    """
+    hidden = []
+    if {"rolling_coefficient", "drag_area_m2"} & identified:
+        hidden.append("a rolling resistance that rises with speed (`rolling_speed`, between Cr and CdA) and the mean level of a temperature-dependent road load (`rolling_temperature`, `air_density`)")
+    if "auxiliary_power_w" in identified:
+        hidden.append("the mean level of a heater (`auxiliary_load`: only its dependence on temperature is left to find)")
+    if {"drivetrain_efficiency", "regen_efficiency"} & identified:
+        hidden.append("part of a powertrain loss proportional to the power (`powertrain_loss`)")
+    if not hidden:
+        return ""
+    return (
+        "Identified from these trips, those parameters take in what of a left-out effect has their own shape, so such an effect "
+        "is found weaker, or not at all: " + "; ".join(hidden) + ". A vehicle table with the makers' values lets the diagnosis see them."
+    )
+
+
 def _by_vehicle_line(by_vehicle: dict) -> list[str]:
     """The evidence vehicle by vehicle, largest share first (at most 8 vehicles named)."""
     if not by_vehicle:
@@ -82,6 +104,10 @@ def markdown_summary(d) -> str:
             + "; ".join(f"{vid}: {', '.join(items)}" for vid, items in d.parameter_sources.items())
             + "."
         )
+        identified = {item.split(" ")[0] for items in d.parameter_sources.values() for item in items if "(identified" in item}
+        if absorbed := _absorbed_by_identification(identified):
+            lines.append("")
+            lines.append(absorbed)
         lines.append("")
     if not d.findings and not d.near_misses:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
@@ -123,10 +149,16 @@ def markdown_summary(d) -> str:
             lines.append(
                 f"({' and '.join(t.effect for t in per_trip)} differ by trip: for the held-out figures and `trip_predictions`, each trip's value is "
                 "estimated on alternate minutes of the trip and predicts the other minutes, so a trip's own estimate never predicts the samples "
-                f"it was fitted on; a trip without battery data gets for {means}.)"
+                f"it was fitted on; a trip without battery data gets for {means}. So these held-out figures say how well the model describes "
+                "trips whose power was measured, not how it predicts a trip that was not: no model knows an unseen trip's own "
+                f"{' or '.join(t.effect.replace('_mass', '') for t in per_trip)}, and on such trips it can do little better than the baseline.)"
             )
         if d.near_misses:
-            lines += ["", "## Not accepted: the closest other candidates", "", *near_miss_lines()]
+            lines += [
+                "", "## Not accepted: the closest other candidates", "",
+                "(Each gain is measured beside the findings above: an effect a finding cannot be told apart from has little left to add beside it, whatever it explains alone.)",
+                "", *near_miss_lines(),
+            ]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)
     if top.height:
         lines += [

@@ -153,7 +153,7 @@ def _load(db_path: Path):
         calibration = stored_cal if stored_cal is not None and stored_cal.height else vehicle_speed_scales(trips)
         samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))
         trips = trips.select("vehicle_id", "trip_id", "has_battery_data", "energy_kwh_measured")
-        params = con.sql("select vehicle_id, parameter, value, source from vehicle_parameters").pl() if _has_table(con, "vehicle_parameters") else pl.DataFrame()
+        params = con.sql("select vehicle_id, parameter, value, source, warnings from vehicle_parameters").pl() if _has_table(con, "vehicle_parameters") else pl.DataFrame()
         # fit's own baseline predictions (out of fold): the report's baseline is the one SQL users see
         stored = (
             con.sql("select vehicle_id, trip_id, energy_kwh_predicted from trip_predictions where model = 'baseline'").pl()
@@ -1188,8 +1188,16 @@ def _parameter_sources(params: pl.DataFrame) -> dict[str, list[str]]:
         return {}
     out: dict[str, list[str]] = {}
     for r in params.filter(pl.col("source") != "vehicle_table").sort("vehicle_id", "parameter").iter_rows(named=True):
-        out.setdefault(r["vehicle_id"], []).append(f"{r['parameter']} {r['value']:.4g} ({r['source']})")
+        # identified at a bound: the baseline could not explain the data with a physical value, and
+        # an effect of the same shape may be inside it (said, as `fit` says it)
+        at_bound = f"{r['parameter']} stopped at its bound" in (r.get("warnings") or "")
+        out.setdefault(r["vehicle_id"], []).append(f"{r['parameter']} {_plain(r['value'])} ({r['source']}{', at its bound' if at_bound else ''})")
     return out
+
+
+def _plain(x: float) -> str:
+    """A value as a person reads it: 4 significant digits, and 0 for what is zero but for rounding (1.6e-13 W)."""
+    return "0" if abs(x) < 1e-9 else f"{x:.4g}"
 
 
 def _trip_bounds(trip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1847,7 +1855,8 @@ def _round(d: dict) -> dict:
     for k, v in d.items():
         if isinstance(v, dict):
             # kg and W to 0.01; small quantities (a Cr of 0.0113) to 4 significant digits
-            out[k] = {kk: (round(float(vv), 2) if abs(float(vv)) >= 100 else float(f"{float(vv):.4g}")) for kk, vv in v.items()}
+            # (and a per-trip estimate at its bound of 0 to 0, not 4.6e-18 kg)
+            out[k] = {kk: (round(float(vv), 2) if abs(float(vv)) >= 100 else 0.0 if abs(float(vv)) < 1e-6 else float(f"{float(vv):.4g}")) for kk, vv in v.items()}
         elif isinstance(v, float | np.floating):
             # a bounded estimate at its bound of 0 comes back as solver noise (1.8e-11 W)
             out[k] = 0.0 if abs(float(v)) < 1e-6 else float(f"{float(v):.4g}")

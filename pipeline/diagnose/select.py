@@ -210,7 +210,9 @@ def _ols(groups: list[Group], rows: np.ndarray, b: Blocks):
 
     X = np.hstack([g.X for g in groups])[rows]
     w = np.sqrt(b.dur[rows])
-    live = np.sqrt(np.mean((X * w[:, None]) ** 2, axis=0)) > 0
+    live = np.sqrt(np.mean((X * w[:, None]) ** 2, axis=0)) > 0 if rows.size else np.zeros(X.shape[1], bool)
+    if not live.any():
+        return None, live  # no column has data on these rows (a vehicle's base with no battery block): nothing to estimate
     with warnings.catch_warnings():
         # per-trip columns of a few trips can be collinear with a vehicle's base columns; the
         # pseudo-inverse then spreads the shared part, and the report's intervals say how wide
@@ -226,6 +228,8 @@ def clustered_se(groups: list[Group], rows: np.ndarray, b: Blocks) -> np.ndarray
     """
     try:
         ols, live = _ols(groups, rows, b)
+        if ols is None:
+            return np.full(live.size, np.nan)
         robust = ols.get_robustcov_results(cov_type="cluster", groups=b.trip[rows])
     except (np.linalg.LinAlgError, ValueError) as exc:
         import logging
@@ -242,6 +246,8 @@ def design_effect(groups: list[Group], rows: np.ndarray, b: Blocks) -> float:
     k = groups[-1].X.shape[1]
     try:
         ols, live = _ols(groups, rows, b)
+        if ols is None:
+            return 1.0
         robust = ols.get_robustcov_results(cov_type="cluster", groups=b.trip[rows])
     except (np.linalg.LinAlgError, ValueError):
         return 1.0

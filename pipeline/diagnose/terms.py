@@ -227,6 +227,23 @@ def air_density_kg_m3(temp_c, altitude_m):
     return p / (GAS_CONSTANT_DRY_AIR_J_KGK * t_k)
 
 
+DENSITY_SCALE_PLAUSIBLE = (0.7, 1.3)
+"""The fitted share of p / (R T)'s departure from 1.20 kg/m3 that air itself can give: weather's
+pressure (about 1 % sd) and a wrong CdA scale the density as a whole, not its departure."""
+
+
+def _density_scale_note(scale: float) -> str:
+    """The caution for a density scale that air cannot have (an outside trial, the vehicle table
+    blank: 1.55 on a fleet whose rolling resistance rose in the cold)."""
+    lo, hi = DENSITY_SCALE_PLAUSIBLE
+    if lo <= scale <= hi:
+        return ""
+    return (
+        f"; but the fitted density moves {scale:.2f} times as much with temperature and altitude as p / (R T) says, which air cannot do: "
+        "the term is likely standing in for another loss that grows in the cold (rolling_temperature, a heater) or with altitude"
+    )
+
+
 def _air_density(st: State, _):
     # the whole departure from rho0, pressure at the road's altitude included: at 500 m the
     # air is 6 % thinner at any temperature, which a temperature-only term would miss
@@ -445,7 +462,8 @@ TERMS: tuple[Term, ...] = (
             "density_scale": c["scale"], "at_altitude_m": ctx["altitude_m"],
             **{f"rho_kg_m3_at_{t}c": AIR_DENSITY_BASELINE_KG_M3 + c["scale"] * (float(air_density_kg_m3(t, ctx["altitude_m"])) - AIR_DENSITY_BASELINE_KG_M3) for t in (0, 20)},
         },
-        explanation=lambda p: f"air density follows temperature and altitude (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC, at the fleet's median altitude {p['at_altitude_m']:.0f} m, standard sea-level pressure assumed); the baseline used 1.20 kg/m3 everywhere",
+        explanation=lambda p: f"air density follows temperature and altitude (rho = p / (R T): {p['rho_kg_m3_at_0c']:.3f} kg/m3 at 0 degC, {p['rho_kg_m3_at_20c']:.3f} at 20 degC, at the fleet's median altitude {p['at_altitude_m']:.0f} m, standard sea-level pressure assumed); the baseline used 1.20 kg/m3 everywhere"
+        + _density_scale_note(p["density_scale"]),
         # Sea-level pressure is not logged: weather moves it by about 1 % (sd), which scales the
         # density as a whole and so looks exactly like an error in the vehicle table's CdA; the
         # data cannot fix it, so the density intervals carry it (2 %, 95 %).

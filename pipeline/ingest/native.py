@@ -263,7 +263,13 @@ def _first_parse(col: pl.Series, formats: tuple[str, ...], aware: bool) -> pl.Se
         if out.null_count() == col.null_count():
             break
         try:
-            if aware:
+            if aware and fmt is None:
+                # inference without a zone: given time_zone="UTC" it read a value without offset as
+                # UTC and counted it as having one (an outside trial's naive log passed unremarked)
+                got = col.str.to_datetime(None, strict=False, time_unit="us")
+                if got.dtype.time_zone is not None:
+                    got = got.dt.convert_time_zone("UTC")
+            elif aware:
                 got = col.str.to_datetime(fmt, time_zone="UTC", strict=False, time_unit="us")
             else:
                 got = col.str.to_datetime(fmt, strict=False, time_unit="us").dt.replace_time_zone("UTC")

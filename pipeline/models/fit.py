@@ -467,6 +467,11 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     # ---- final fit on every battery trip
     idents = {vid: (_identify(vd, s, sample_batt[vd.rows]) if vd.free else None) for vid, vd in vdata.items()}
     params = {vid: _params(vd, idents[vid]) for vid, vd in vdata.items()}
+    # a parameter identified at a bound, or two the data cannot separate, is said where `fit` is
+    # run, not only in vehicle_parameters.warnings (an outside trial's truck: aux 1.6e-13 W and
+    # CdA 6.0 m2 at its bound, with nothing on the screen)
+    for vid, ident in idents.items():
+        out.warnings += [f"{vid}: {w}" for w in (ident.warnings if ident else ()) if "bound" in w or "cannot separate" in w]
     base = baseline_power(params)
     phys = physics_part(base, sample_batt)
     resid_block = block_mean(s["battery_power_w"] - phys)

@@ -197,7 +197,12 @@ def identify_vehicle(
     cov = np.asarray(ols.cov_params())
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     ci = np.asarray(ols.conf_int(alpha=0.05))
-    intervals = {n: (float(theta[i] + ci[i, 0]), float(theta[i] + ci[i, 1])) for i, n in enumerate(names)}
+    # Centred on the estimate: theta + the step's interval is the same at an interior optimum (the
+    # step is ~0), but with a parameter at its bound the step points past it for every correlated
+    # parameter, and the intervals excluded their own estimates (an outside truck: CdA 6.0 at its
+    # bound with [6.30, 6.91], Cr 0.00852 with [0.00585, 0.00781]). Clipped to the bounds.
+    half = 0.5 * (ci[:, 1] - ci[:, 0])
+    intervals = {n: (float(max(lo[i], theta[i] - half[i])), float(min(hi[i], theta[i] + half[i]))) for i, n in enumerate(names)}
     corr = {}
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
@@ -207,7 +212,8 @@ def identify_vehicle(
                 warnings.append(f"the data cannot separate {names[i]} from {names[j]} (estimates correlated {c:+.2f}); treat both with care")
     for i, n in enumerate(names):
         if np.isclose(theta[i], lo[i], rtol=1e-3) or np.isclose(theta[i], hi[i], rtol=1e-3):
-            warnings.append(f"{n} stopped at its bound {theta[i]:.4g}: the baseline cannot explain the data with a physical value")
+            at = 0.0 if abs(theta[i]) < 1e-9 else theta[i]  # (a bound of 0 comes back as solver noise, 1.6e-13 W)
+            warnings.append(f"{n} stopped at its bound {at:.4g}: the baseline cannot explain the data with a physical value")
     moving = v > 1.0
     if moving.any() and {"rolling_coefficient", "drag_area_m2"} <= set(names):
         p10, p90 = np.percentile(v[moving] * 3.6, [10, 90])

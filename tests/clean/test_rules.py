@@ -168,6 +168,42 @@ def test_voltage_and_current_outliers_interpolated():
     assert abs(f["battery_current_a"][300]) < 100
 
 
+@pytest.mark.parametrize(
+    ("column", "factor", "hint"),
+    [("battery_current_a", 1000.0, "in mA? divided by 1000 the median |I| would be"), ("battery_voltage_v", 1000.0, "in mV?"), ("battery_voltage_v", 1 / 96, "a cell's voltage")],
+)
+def test_a_battery_channel_in_other_units_drops_the_trips_battery_data(column, factor, hint):
+    """A channel out of range on most samples is not repaired sample by sample (an outside
+    trial's trip logged in mA had 65 % of its current interpolated and 143 kWh measured on a
+    37 kWh pack): the trip is kept as one without battery data, and the event says why."""
+    trip = make_trip()
+    cleaned = clean_trip(trip.with_columns(pl.col(column) * factor))
+    assert not cleaned.has_battery_data
+    assert cleaned.frame["battery_current_a"].null_count() == cleaned.frame["battery_voltage_v"].null_count() == 600
+    (event,) = [e for e in cleaned.events if e.rule == "battery_units_implausible"]
+    assert event.action == "nulled" and event.n_samples == 600 and hint in event.detail, event.detail
+    assert "battery_outlier" not in by_rule(cleaned.events)
+
+
+def test_a_few_outliers_do_not_drop_the_battery_data():
+    """Under a fifth of the samples out of range is glitches: interpolated, battery data kept."""
+    trip = make_trip()
+    i = trip["battery_current_a"].to_numpy().copy()
+    i[:100] = 5000.0  # 17 %
+    cleaned = clean_trip(trip.with_columns(battery_current_a=pl.Series(i)))
+    assert cleaned.has_battery_data and by_rule(cleaned.events)["battery_outlier"] == 100
+
+
+def test_soc_logged_as_a_fraction_is_scaled_to_percent():
+    trip = make_trip()
+    cleaned = clean_trip(trip.with_columns(pl.col("soc_pct") / 100.0))
+    assert by_rule(cleaned.events)["soc_fraction_scaled"] == 600
+    assert np.allclose(cleaned.frame["soc_pct"].to_numpy(), trip["soc_pct"].to_numpy())
+    # a trip that really ends near empty is percent, and stays as it is
+    low = trip.with_columns(soc_pct=pl.Series(np.linspace(3.0, 0.5, 600)))
+    assert "soc_fraction_scaled" not in by_rule(clean_trip(low).events)
+
+
 def test_soc_against_current_is_flagged():
     trip = make_trip().with_columns(soc_pct=80 + pl.int_range(pl.len()) * 0.01)  # rising while discharging
     cleaned = clean_trip(trip)

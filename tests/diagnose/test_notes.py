@@ -90,3 +90,34 @@ def test_a_heater_the_standing_vehicle_does_not_draw_goes_behind_the_cold_rollin
     assert order == ["rolling_temperature", "auxiliary_load"] and got == (540.0, 9.0)
     order, got = case(500.0)
     assert order == ["auxiliary_load", "rolling_temperature"] and got is None
+
+
+def test_identified_parameters_say_what_they_can_hide_and_which_sit_at_a_bound():
+    """With the vehicle table blank, an outside trial's rolling_speed went into the identified Cr
+    and CdA and nothing was found; the truck's aux sat at 1.6e-13 W at its bound, shown as
+    '1.583e-13 (identified)'. The report now says both."""
+    import polars as pl
+
+    from pipeline.diagnose.report import _absorbed_by_identification
+    from pipeline.diagnose.run import _parameter_sources
+
+    warnings = "drag_area_m2 stopped at its bound 6: the baseline cannot explain the data with a physical value; auxiliary_power_w stopped at its bound 1.583e-13: ..."
+    params = pl.DataFrame({
+        "vehicle_id": ["TRK"] * 3, "parameter": ["auxiliary_power_w", "drag_area_m2", "rolling_coefficient"],
+        "value": [1.583e-13, 6.0, 0.00852], "source": ["identified"] * 3, "warnings": [warnings] * 3,
+    })
+    assert _parameter_sources(params) == {"TRK": ["auxiliary_power_w 0 (identified, at its bound)", "drag_area_m2 6 (identified, at its bound)", "rolling_coefficient 0.00852 (identified)"]}
+    text = _absorbed_by_identification({"rolling_coefficient", "drag_area_m2"})
+    assert "`rolling_speed`" in text and "`auxiliary_load`" not in text
+    assert "`auxiliary_load`" in _absorbed_by_identification({"auxiliary_power_w"})
+    assert _absorbed_by_identification(set()) == ""
+
+
+def test_a_density_scale_air_cannot_have_is_flagged():
+    """1.55 times p / (R T)'s departure (an outside trial's cold-rolling fleet, table blank) is not air."""
+    from pipeline.diagnose.terms import TERM_BY_EFFECT
+
+    term = TERM_BY_EFFECT["air_density"]
+    ctx = {"altitude_m": 581.0}
+    assert "which air cannot do" in term.explanation(term.parameters({"scale": 1.545}, None, ctx))
+    assert "which air cannot do" not in term.explanation(term.parameters({"scale": 1.02}, None, ctx))

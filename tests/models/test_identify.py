@@ -84,3 +84,26 @@ def test_warns_when_speed_variety_cannot_separate_rolling_from_drag():
     text = " ".join(r.warnings)
     assert "cannot separate rolling_coefficient from drag_area_m2" in text
     assert "little speed variety" in text
+
+
+def test_an_estimate_at_its_bound_lies_inside_its_own_interval():
+    """The power of two trips with 900 W less than any constant load can draw (the aux at its
+    bound 0): the intervals were theta plus the Gauss-Newton step's, which at a bound points
+    past it for every correlated parameter and left estimates outside their own intervals (an
+    outside truck: CdA 6.0 at its bound with [6.30, 6.91], Cr 0.00852 with [0.00585, 0.00781])."""
+    rng = np.random.default_rng(3)
+    n = 1800
+    t = np.tile(np.arange(n, dtype=float), 2)
+    v = np.concatenate([12 + 8 * np.sin(np.arange(n) / 90.0), 20 + 10 * np.sin(np.arange(n) / 140.0)])
+    a = np.gradient(v) * (np.abs(np.gradient(v)) < 1)
+    p = VehicleParameters(1500, 0.01, 0.6, 0.9, 0.7, 300)
+    power = baseline_battery_power_w(v, a, np.zeros(2 * n), p) - 1200.0 + rng.normal(0, 200, 2 * n)
+    trip = np.repeat([0, 1], n)
+    dt = np.ones(2 * n)
+    dt[n - 1] = dt[-1] = 0.0
+    known = {"mass_kg": 1500.0, "drivetrain_efficiency": 0.9, "regen_efficiency": 0.7, "rolling_coefficient": None, "drag_area_m2": None, "auxiliary_power_w": None}
+    r = identify_vehicle("v", v, np.zeros(2 * n), np.zeros(2 * n), power, dt, block_index(trip, np.zeros(2 * n), t), known, 2)
+    assert any(w.startswith("auxiliary_power_w stopped at its bound") for w in r.warnings), r.warnings
+    for name in r.free:
+        lo, hi = r.intervals[name]
+        assert lo <= getattr(r.parameters, name) <= hi, (name, getattr(r.parameters, name), r.intervals[name])

@@ -6,6 +6,7 @@ rule the file now gets.
 
 from __future__ import annotations
 
+import datetime as dt
 import gzip
 from pathlib import Path
 
@@ -309,3 +310,16 @@ def test_a_blank_vehicle_id_is_no_key(tmp_path, blank):
     assert q(db, "select vehicle_id from trips") == [("ok",)]
     assert q(db, "select count(*) from samples")[0][0] == 60
     assert all(n == 0 for n in run_checks(db).values())
+
+
+def test_iso_timestamps_without_offset_are_counted_as_assumed_utc(tmp_path):
+    """'2026-01-17T23:24:00.055' (no offset) was parsed by inference as if it had one, so the
+    trip carried no timestamp_naive_assumed_utc event (an outside trial's naive log passed
+    unremarked); a file with offsets gets none."""
+    naive = BASE.with_columns(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3f"))
+    aware = BASE.with_columns(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3f+01:00"), trip_id=pl.lit("t2"))
+    s, db = _ingest(tmp_path, {"naive.csv": csv_bytes(naive), "aware.csv": csv_bytes(aware)})
+    got = q(db, "select trip_id, n_samples from cleaning_events where rule = 'timestamp_naive_assumed_utc' order by trip_id")
+    assert got == [(BASE["trip_id"][0], 60)], got
+    (start,) = q(db, "select start_time from trips where trip_id = 't2'")[0]
+    assert start == BASE["timestamp"][0] - dt.timedelta(hours=1)
