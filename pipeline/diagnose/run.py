@@ -32,6 +32,7 @@ from pipeline.derive.soc import dequantised_soc_by_trip
 from pipeline.diagnose import select as sel
 from pipeline.diagnose.terms import (
     CONFUSABLE,
+    DENSITY_SCALE_PLAUSIBLE,
     TERM_BY_EFFECT,
     TERMS,
     ByVehicle,
@@ -741,6 +742,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         eligible.sort(key=lambda r: (r[6] > EVIDENCE_FACTOR * p_best, -(r[4] - max(r[5], 0.0)), r[6]))
         # (before the pinned-heater and energy rules below, which may still move the pair's winner back)
         _confusable_tie(eligible, judged_against, metrics, EVIDENCE_FACTOR * p_best)
+        _plausible_first(eligible, current, np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0)), blocks)
         for r in [r for r in eligible if r[0].effect == "regen_low_speed_cutoff"]:
             offset = _cutoff_is_an_offset(r, judged_against, blocks, block_v)
             if offset is not None:
@@ -1688,6 +1690,46 @@ def _heater_absent_at_standstill(eligible: list, judged_against, blocks, block_v
         eligible.insert(0, rival)
         return heater_w, resid_w
     return None
+
+
+def _plausible_first(eligible: list, current: list, rows: np.ndarray, blocks) -> None:
+    """Name first a confusable rival that explains almost as much when the round's first candidate
+    is fitted at a value its physics cannot have (``eligible`` reordered in place).
+
+    An outside trial with the vehicle table blank (Cr and CdA identified from the same trips): a
+    rolling resistance rising in the cold came out as an air density moving 1.55 times as much
+    as p / (R T) allows, with rolling_temperature at 0.97 of its gain; the report then named the
+    wrong effect. "Almost as much" is the alternatives' rule (85 % of the gain); the rival must
+    itself be plausible, and the implausible term stays a candidate for the next round.
+    """
+    if not eligible or eligible[0][0].effect not in PLAUSIBLE_SCALE or not rows.size:
+        return
+    top = eligible[0]
+
+    def scale_of(r) -> float | None:
+        if r[0].effect not in PLAUSIBLE_SCALE or r[2].vehicles is not None:
+            return None
+        coef = sel.fit_groups([*current, r[2]], rows, blocks)
+        return float(coef[-r[2].X.shape[1]])
+
+    def plausible(r) -> bool:
+        sc = scale_of(r)
+        lo, hi = PLAUSIBLE_SCALE.get(r[0].effect, (-np.inf, np.inf))
+        return sc is None or lo <= sc <= hi
+
+    if plausible(top):
+        return
+    for r in eligible[1:]:
+        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or r[4] <= 0.85 * top[4] or not plausible(r):
+            continue
+        log.info("%s fitted at a scale of %.2f, which its physics cannot have: %s (held-out gain %.2f against %.2f %%) named first", top[0].effect, scale_of(top), r[0].effect, r[4], top[4])
+        eligible.remove(r)
+        eligible.insert(0, r)
+        return
+
+
+PLAUSIBLE_SCALE = {"air_density": DENSITY_SCALE_PLAUSIBLE}
+"""Per term, the range of its scale coefficient its physics allows (``_plausible_first``)."""
 
 
 def _confusable_tie(eligible: list, judged_against, metrics, p_tier: float) -> None:
