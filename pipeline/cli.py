@@ -190,7 +190,7 @@ def _cmd_fit(args) -> int:
 
         fleet = out.summary.filter(out.summary["vehicle_id"].is_null()).drop("vehicle_id", "fit_id")
         fleet = fleet.with_columns(pl.col(pl.Float64).round(3))  # for reading; the table keeps every digit
-        print("held-out accuracy (trips with battery data, each predicted by models that never saw it):")
+        print("held-out accuracy (trips with battery data, each predicted by models that never saw it; power_rmse_w per sample, where `evpipe diagnose` gives it of 10 s means):")
         sys.stdout.write(format_result(fleet, "table"))
     return 0
 

@@ -263,8 +263,9 @@ def summary_text(run: dict, db_path) -> str:
     """The run's Markdown summary with the server's paths replaced (the dataset by its file name)."""
     text = run.get("summary_md") or ""
     dataset = run.get("dataset") or ""
+    # the folders ingested from, "; "-separated (``pipeline.diagnose.run._ingested_from``)
     if "/" in dataset:
-        text = text.replace(dataset, Path(dataset).name)
+        text = text.replace(dataset, "; ".join(Path(p).name for p in dataset.split("; ")))
     return scrub_server_paths(text, db_path)
 
 

@@ -1178,10 +1178,21 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     })
 
     return Diagnosis(
-        dataset=dataset or str(db_path), n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
+        dataset=dataset or _ingested_from(db_path), n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
         near_misses=near_misses, parameter_sources=_parameter_sources(params),
     )
+
+
+def _ingested_from(db_path: Path) -> str:
+    """The report's ``dataset``: the folders the stored trips were ingested from (diagnosis_report.md:
+    "path or name of what was ingested"), the database's path when it records none."""
+    con = store.connect_readonly(db_path)
+    try:
+        roots = [r for (r,) in con.execute("select distinct root from ingestion_runs where trips_new + trips_replaced > 0 order by root").fetchall()] if _has_table(con, "ingestion_runs") else []
+    finally:
+        con.close()
+    return "; ".join(roots) or str(db_path)
 
 
 def _parameter_sources(params: pl.DataFrame) -> dict[str, list[str]]:

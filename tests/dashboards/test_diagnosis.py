@@ -185,3 +185,13 @@ def test_finding_detail_says_which_vehicles_the_gain_is_on():
     line = "BUS1 6.8 % of its own error (100 % of the gain); CAR1 3.3 % of its own error (0 % of the gain); VAN1 -1.3 % of its own error (-1 % of the gain)"
     assert "By vehicle (held-out gain on its own trips): " in text and line in text, text
     assert "By vehicle" not in str(finding_detail(finding, {"findings": [{"rank": 1, "evidence": {}}]}))
+
+
+def test_the_summary_names_the_ingested_folders_without_the_servers_paths(tmp_path):
+    """The report's dataset is the folders the trips came from (was the database's path); the page shows their names only."""
+    from dashboards.pages.diagnosis import summary_text
+
+    dataset = "/srv/fleet/logs/north; /srv/fleet/logs/south"
+    run_row = {"dataset": dataset, "summary_md": f"# Diagnosis of {dataset}\n\n40 trips."}
+    text = summary_text(run_row, tmp_path / "fleet.duckdb")
+    assert text.startswith("# Diagnosis of north; south\n") and "/srv" not in text, text

@@ -47,3 +47,4 @@ def test_cold_rolling_with_a_blank_vehicle_table_is_not_read_as_air_density(tmp_
     # and the report says what the identified road load can hide
     assert "`rolling_speed`, between Cr and CdA" in markdown_summary(d)
     assert json.loads((tmp_path / "key.json").read_text())["effects"] == ["rolling_temperature"]
+    assert d.dataset == str(fleet)  # what was ingested (diagnosis_report.md), not the database's path
