@@ -912,11 +912,21 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     prefix = [gg for gg in current if gg.name.startswith("base:")]
     trip_vehicle = np.array([k.split("/")[0] for k in trip_keys])
     by_vehicle_of: dict[int, dict] = {}  # id(group) -> the finding's held-out gain vehicle by vehicle
+    scored: dict[tuple, sel.Score] = {}
+
+    def score_of(groups: list, scheme: str) -> sel.Score:
+        # each (model, scheme) scored once: a finding's "after" is the next one's "before", and
+        # a fleet-wide term's own scheme is the model's (5 held-out fits a score)
+        key = (tuple(id(gg) for gg in groups), scheme)
+        if key not in scored:
+            scored[key] = sel.score(groups, blocks, scheme, n_trips)
+        return scored[key]
+
     for i, item in enumerate(accepted):
-        before_i = baseline_metrics if i == 0 else metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred)
+        before_i = baseline_metrics if i == 0 else metrics(score_of(prefix, _scheme(prefix)).pred)
         term, th = item[0], item[1]
         scheme = _scheme_for(term, prefix)
-        sc_b, sc_a = sel.score(prefix, blocks, scheme, n_trips), sel.score([*prefix, item[2]], blocks, scheme, n_trips)
+        sc_b, sc_a = score_of(prefix, scheme), score_of([*prefix, item[2]], scheme)
         by_vehicle_of[id(item[2])] = gain_by_vehicle(sc_b, sc_a, trip_vehicle)
         if dropped_any or moved_any:
             few = n_active_trips.get(term.effect, FEW_TRIPS) < FEW_TRIPS  # keeps its permutation null and p
@@ -924,7 +934,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             pval = item[5] if few else sel.p_value(sc_b, sc_a, acting_trips(term, th))
             item = (term, th, item[2], sel.gain_pct(sc_b, sc_a), null, pval, *item[6:])
         prefix = [*prefix, item[2]]
-        accepted[i] = (*item[:7], before_i, metrics(sel.score(prefix, blocks, _scheme(prefix), n_trips).pred))
+        accepted[i] = (*item[:7], before_i, metrics(score_of(prefix, _scheme(prefix)).pred))
 
     # final coefficients on every battery block
     rows = np.flatnonzero(np.isfinite(y) & (blocks.fold >= 0))

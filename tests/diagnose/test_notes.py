@@ -121,3 +121,25 @@ def test_a_density_scale_air_cannot_have_is_flagged():
     ctx = {"altitude_m": 581.0}
     assert "which air cannot do" in term.explanation(term.parameters({"scale": 1.545}, None, ctx))
     assert "which air cannot do" not in term.explanation(term.parameters({"scale": 1.02}, None, ctx))
+
+
+def test_a_fleet_wide_finding_carried_by_one_vehicle_says_so():
+    """The eighth outside generator's cutoff fleet: one fleet-wide cutoff at 18.5 km/h, 100 % of
+    its held-out gain on the 13 t bus (true cutoffs 12 / 9 / 10 km/h), the van's own error worse."""
+    from pipeline.diagnose import select as sel
+    from pipeline.diagnose.run import _carried_by_note, gain_by_vehicle
+
+    def score(trip_sse):
+        t = np.asarray(trip_sse, float)
+        return sel.Score(float(t.sum()), t, np.zeros(0))
+
+    trips = np.array(["BUS1", "BUS1", "CAR1", "CAR1", "VAN1", "VAN1"])
+    before, after = score([500.0, 500.0, 10.0, 10.0, 20.0, 20.0]), score([466.0, 466.0, 9.67, 9.67, 20.26, 20.26])
+    by_vehicle = gain_by_vehicle(before, after, trips)
+    assert by_vehicle["BUS1"] == {"improvement_pct": 6.8, "share_of_improvement_pct": 99.8}
+    assert by_vehicle["CAR1"]["improvement_pct"] == 3.3 and by_vehicle["VAN1"]["improvement_pct"] == -1.3
+    note = _carried_by_note(by_vehicle, per_vehicle=False)
+    assert note.startswith("100 % of the held-out gain is on BUS1's trips (6.8 % of its own error)")
+    assert "on VAN1 it improves the held-out error by under 0.5 %" in note and "CAR1" not in note.split(";")[1]
+    assert _carried_by_note(by_vehicle, per_vehicle=True) == ""  # a per-vehicle term speaks for each vehicle itself
+    assert gain_by_vehicle(before, after, np.array(["BUS1"] * 6)) == {}  # one vehicle: nothing to split

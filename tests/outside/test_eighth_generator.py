@@ -56,6 +56,14 @@ def test_a_strong_wind_gives_wind_and_no_soc_limit(eighth):
     as a cutoff does below its own: only the wind is found."""
     d, _ = eighth("wind", env={"GEN8_WIND_SCALE": "2"})
     assert [f.effect for f in d.findings] == ["wind"], [(f.effect, f.parameters) for f in d.findings]
+    # each finding's held-out gain by vehicle, in the JSON and the Markdown (the bus's 7 kW block
+    # error beside the car's 1-2 kW: the split says whose trips the gain is on)
+    from pipeline.diagnose.report import markdown_summary, report_dict
+
+    by_vehicle = report_dict(d)["findings"][0]["evidence"]["improvement_by_vehicle"]
+    assert set(by_vehicle) == {"BUS1", "VAN1", "CAR1"} and by_vehicle == d.findings[0].by_vehicle
+    assert abs(sum(v["share_of_improvement_pct"] for v in by_vehicle.values()) - 100.0) < 0.5, by_vehicle
+    assert "- by vehicle, held-out gain on its own trips" in markdown_summary(d)
 
 
 def test_a_city_bus_rolling_speed_is_tested_on_its_own_trips(eighth):
@@ -75,18 +83,3 @@ def test_a_city_bus_rolling_speed_is_tested_on_its_own_trips(eighth):
         coef = found["rolling_speed"]["speed_coefficient_per_kmh"]
     assert coef == pytest.approx(1.0 / 160.0, rel=0.15), coef
 
-
-def test_a_fleet_wide_cutoff_says_which_vehicle_carries_it(eighth):
-    """Cutoffs of 12 (bus), 9 (van) and 10 km/h (car): the bus's 7 kW block error dominates the
-    squared error, and one fleet-wide cutoff is fitted at 18.5 km/h. The report says the gain is
-    the bus's and gives each vehicle's own gain, so a reader knows whose parameters these are."""
-    from pipeline.diagnose.report import markdown_summary, report_dict
-
-    d, _ = eighth("cutoff")
-    cut = next(f for f in d.findings if f.effect == "regen_low_speed_cutoff")
-    assert set(cut.by_vehicle) == {"BUS1", "VAN1", "CAR1"}
-    assert cut.by_vehicle["BUS1"]["share_of_improvement_pct"] >= 80.0, cut.by_vehicle
-    assert "of the held-out gain is on BUS1's trips" in cut.explanation
-    evidence = report_dict(d)["findings"][d.findings.index(cut)]["evidence"]
-    assert evidence["improvement_by_vehicle"] == cut.by_vehicle
-    assert "- by vehicle, held-out gain on its own trips" in markdown_summary(d)
