@@ -162,9 +162,12 @@ def _load(db_path: Path):
             else pl.DataFrame(schema={"vehicle_id": pl.String, "trip_id": pl.String, "energy_kwh_predicted": pl.Float64})
         )
         trips = trips.join(stored.rename({"energy_kwh_predicted": "baseline_kwh_stored"}), on=["vehicle_id", "trip_id"], how="left", maintain_order="left")
+        # the report's dataset (diagnosis_report.md: "path or name of what was ingested"): the folders the
+        # stored trips came from, the database's path when it records none
+        roots = [r for (r,) in con.execute("select distinct root from ingestion_runs where trips_new + trips_replaced > 0 order by root").fetchall()] if _has_table(con, "ingestion_runs") else []
     finally:
         con.close()
-    return samples, trips, params
+    return samples, trips, params, "; ".join(roots) or str(db_path)
 
 
 def _has_table(con, name: str) -> bool:
@@ -214,11 +217,12 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # the diagnosis compares with the stored baseline: it must describe these trips
         log.warning("%s: %s; running `evpipe fit` first", db_path, stale)
         fit(db_path, lock_timeout_s=lock_timeout_s)
-    samples, trips, params = _load(db_path)
+    samples, trips, params, ingested_from = _load(db_path)
     if not trips["has_battery_data"].any():
         raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")
     vp = _vehicle_params(params)
     trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
+    trip_vehicle = np.array([k.split("/")[0] for k in trip_keys])  # per trip code
     code = {k: i for i, k in enumerate(trip_keys)}
     key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
     trip_s = np.array([code[k] for k in key_s])
@@ -269,7 +273,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         y = np.bincount(of_sample, weights=np.nan_to_num(p_meas - base) * dt_fit, minlength=nb) / dur_fit
     usable_block = (dur_fit >= 0.5 * sel.BLOCK_S) & np.isfinite(y)
     y = np.where(usable_block, y, np.nan)
-    bveh = np.array([trip_keys[t].split("/")[0] for t in btrip])
+    bveh = trip_vehicle[btrip]
     blocks = sel.Blocks(y=y, dur=np.where(usable_block, dur_fit, 0.0), trip=btrip, vehicle=bveh, fold=np.where(usable_block, fold_t[btrip], -1), half=bhalf, of_sample=of_sample, dt=dt_s)
     # block means over all samples (for predicting trips without battery data) use the full dt
     blocks_all = sel.Blocks(y=y, dur=dur_all, trip=btrip, vehicle=bveh, fold=blocks.fold, half=bhalf, of_sample=of_sample, dt=dt_s)
@@ -516,7 +520,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             us = np.unique(unit[bveh == vid])
             n_t = len(np.unique(btrip[bveh == vid]))
             labels = rng.permutation(np.arange(us.size) % max(n_t, 1))
-            base_code = int(np.flatnonzero(np.array([k.split("/")[0] == vid for k in trip_keys]))[0])
+            base_code = int(np.flatnonzero(trip_vehicle == vid)[0])
             for u, lab in zip(us, labels, strict=True):
                 mapping[u] = base_code + int(lab)
         return np.array([mapping[u] for u in unit])
@@ -569,7 +573,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
 
     n_fitted_trips = int((fold_t >= 0).sum())
     # vehicles with enough fitted trips for a coefficient of their own to be judged on held-out ones
-    fitted_per_vehicle = Counter(trip_keys[t].split("/")[0] for t in range(n_trips) if fold_t[t] >= 0)
+    fitted_per_vehicle = Counter(trip_vehicle[fold_t >= 0].tolist())
     n_vehicles_fitted = sum(1 for n in fitted_per_vehicle.values() if n >= 3)
 
     def per_vehicle_kept(term, form: str, before, after, after_v, acting) -> bool:
@@ -910,7 +914,6 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     # old one: it is measured again in rank order, each finding against the ones above it (a
     # few-trip term keeps its permutation p, which a signed-rank test cannot reach).
     prefix = [gg for gg in current if gg.name.startswith("base:")]
-    trip_vehicle = np.array([k.split("/")[0] for k in trip_keys])
     by_vehicle_of: dict[int, dict] = {}  # id(group) -> the finding's held-out gain vehicle by vehicle
     scored: dict[tuple, sel.Score] = {}
 
@@ -1188,21 +1191,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     })
 
     return Diagnosis(
-        dataset=dataset or _ingested_from(db_path), n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
+        dataset=dataset or ingested_from, n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
         near_misses=near_misses, parameter_sources=_parameter_sources(params),
     )
-
-
-def _ingested_from(db_path: Path) -> str:
-    """The report's ``dataset``: the folders the stored trips were ingested from (diagnosis_report.md:
-    "path or name of what was ingested"), the database's path when it records none."""
-    con = store.connect_readonly(db_path)
-    try:
-        roots = [r for (r,) in con.execute("select distinct root from ingestion_runs where trips_new + trips_replaced > 0 order by root").fetchall()] if _has_table(con, "ingestion_runs") else []
-    finally:
-        con.close()
-    return "; ".join(roots) or str(db_path)
 
 
 def _parameter_sources(params: pl.DataFrame) -> dict[str, list[str]]:
@@ -1733,17 +1725,17 @@ def _plausible_first(eligible: list, current: list, rows: np.ndarray, blocks) ->
         coef = sel.fit_groups([*current, r[2]], rows, blocks)
         return float(coef[-r[2].X.shape[1]])
 
-    def plausible(r) -> bool:
-        sc = scale_of(r)
+    def plausible(r, sc: float | None) -> bool:
         lo, hi = PLAUSIBLE_SCALE.get(r[0].effect, (-np.inf, np.inf))
         return sc is None or lo <= sc <= hi
 
-    if plausible(top):
+    top_scale = scale_of(top)
+    if plausible(top, top_scale):
         return
     for r in eligible[1:]:
-        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or r[4] <= 0.85 * top[4] or not plausible(r):
+        if r[0].per_trip or frozenset({top[0].effect, r[0].effect}) not in CONFUSABLE or r[4] <= 0.85 * top[4] or not plausible(r, scale_of(r)):
             continue
-        log.info("%s fitted at a scale of %.2f, which its physics cannot have: %s (held-out gain %.2f against %.2f %%) named first", top[0].effect, scale_of(top), r[0].effect, r[4], top[4])
+        log.info("%s fitted at a scale of %.2f, which its physics cannot have: %s (held-out gain %.2f against %.2f %%) named first", top[0].effect, top_scale, r[0].effect, r[4], top[4])
         eligible.remove(r)
         eligible.insert(0, r)
         return
