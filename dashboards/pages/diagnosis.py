@@ -20,6 +20,7 @@ from dashboards import ids
 from dashboards.figures import diagnosis as figures
 from dashboards.pages.common import BLANK_FIGURE, empty_outputs
 from dashboards.queries import diagnosis as queries
+from dashboards.queries.explorer import trip_key_readings
 from pipeline.store.query import QueryFailed, QueryRefused, scrub_server_paths
 
 log = logging.getLogger(__name__)
@@ -408,7 +409,8 @@ def diagnosis_location_outputs(db_path, rank, dimension):
     selected, highlight_trips = _selected(findings, rank)
     if not dimension:
         return figures.empty_figure("No residual locations stored."), unexplained_block(findings, None, None)
-    highlight_bins = highlight_trips | {k.split("/", 1)[0] for k in highlight_trips}
+    # a trip's vehicle bin too, under every reading of its key (a vehicle id may hold a "/")
+    highlight_bins = highlight_trips | {v for k in highlight_trips for v, _ in trip_key_readings(k)}
     title = None
     if selected is not None:
         title = f"Residual energy by {dimension.replace('_', ' ')}; finding {selected['rank']} ({selected['effect']}) sits at: {selected['location_where']}"

@@ -93,7 +93,7 @@ def trip_selection(db_path, search: str | None, vehicle_id: str | None, triggere
     linked = queries.trip_from_search(search) if from_url else None
     raw = queries.raw_trip_from_search(search) if from_url else None
     if linked:
-        linked_vehicle = queries.parse_trip_key(linked)[0]
+        linked_vehicle = queries.resolve_trip_key(db_path, linked)[0]
         trips = queries.trips_of_vehicle(db_path, linked_vehicle)
         if trips.height:
             options = _options(trips)

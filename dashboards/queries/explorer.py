@@ -23,7 +23,7 @@ from pipeline.models.speed_scale import trip_speed_factors
 TIMEOUT_S = 10.0
 """A trip's queries are interrupted after this long (a stuck read must not hold a Dash worker)."""
 
-__all__ = ["TripData", "database_ready", "parse_trip_key", "trip_data", "trip_from_search", "trips_of_vehicle", "vehicles"]
+__all__ = ["TripData", "database_ready", "parse_trip_key", "resolve_trip_key", "trip_data", "trip_key_readings", "trip_from_search", "trips_of_vehicle", "vehicles"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +37,38 @@ class TripData:
     samples: pl.DataFrame  # explorer_samples with explorer_modelled and explorer_diagnosed joined on sample_index, in sample order
 
 
+def trip_key_readings(trip_key: str | None) -> list[tuple[str, str]]:
+    """Every ``(vehicle_id, trip_id)`` a ``vehicle/trip`` key can stand for, split at its first ``/`` first.
+
+    A vehicle or trip id may itself hold a ``/`` ("depot/7"), so ``"depot/7/T1"`` is
+    ``("depot", "7/T1")`` or ``("depot/7", "T1")``; ``resolve_trip_key`` asks the database.
+    """
+    if not trip_key:
+        return []
+    return [(trip_key[:i], trip_key[i + 1 :]) for i, ch in enumerate(trip_key) if ch == "/" and 0 < i < len(trip_key) - 1]
+
+
 def parse_trip_key(trip_key: str | None) -> tuple[str, str] | None:
-    """``"EV01/T002"`` -> ``("EV01", "T002")``; the vehicle id is everything before the first ``/``."""
-    if not trip_key or "/" not in trip_key:
-        return None
-    vehicle_id, trip_id = trip_key.split("/", 1)
-    return (vehicle_id, trip_id) if vehicle_id and trip_id else None
+    """``"EV01/T002"`` -> ``("EV01", "T002")``: the first reading (split at the first ``/``), None for no key."""
+    readings = trip_key_readings(trip_key)
+    return readings[0] if readings else None
+
+
+def _resolve(con, trip_key: str) -> tuple[str, str] | None:
+    readings = trip_key_readings(trip_key)
+    if len(readings) > 1:  # only then is a query needed: the reading the database holds, else the first
+        for key in readings:
+            if frame(con, "explorer_trip", list(key)).height:
+                return key
+    return readings[0] if readings else None
+
+
+def resolve_trip_key(db_path: Path, trip_key: str | None) -> tuple[str, str] | None:
+    """The ``(vehicle_id, trip_id)`` of a key as the database holds it (see ``trip_key_readings``)."""
+    if len(trip_key_readings(trip_key)) <= 1:
+        return parse_trip_key(trip_key)
+    with session(db_path, TIMEOUT_S) as con:
+        return _resolve(con, trip_key)
 
 
 def raw_trip_from_search(search: str | None) -> str | None:
@@ -67,11 +93,11 @@ def trips_of_vehicle(db_path: Path, vehicle_id: str) -> pl.DataFrame:
 
 def trip_data(db_path: Path, trip_key: str) -> TripData:
     """Summary, model energies, cleaning events and per-sample series of one trip."""
-    key = parse_trip_key(trip_key)
-    if key is None:
+    if parse_trip_key(trip_key) is None:
         raise ValueError(f"not a trip key (vehicle/trip): {trip_key!r}")
-    params = list(key)
     with session(db_path, TIMEOUT_S) as con:
+        key = _resolve(con, trip_key)
+        params = list(key)
 
         def read(name: str) -> pl.DataFrame:
             return frame(con, name, params)

@@ -222,14 +222,16 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")
     vp = _vehicle_params(params)
     trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
-    trip_vehicle = np.array([k.split("/")[0] for k in trip_keys])  # per trip code
+    # per trip code, from the column: a "/" in a vehicle id ("depot/7") makes the key unsplittable
+    trip_vehicle = trips["vehicle_id"].to_numpy().astype(str)
+    trip_ids = trips["trip_id"].to_list()
     code = {k: i for i, k in enumerate(trip_keys)}
     key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
     trip_s = np.array([code[k] for k in key_s])
     has_batt = trips["has_battery_data"].to_numpy()
     from pipeline.models.fit import fold_of_trips  # the same folds as `evpipe fit`
 
-    fold_of = fold_of_trips([k for k, b in zip(trip_keys, has_batt, strict=True) if b], folds, seed)
+    fold_of = fold_of_trips([k for k, b in zip(trip_keys, has_batt, strict=True) if b], [v for v, b in zip(trip_vehicle, has_batt, strict=True) if b], folds, seed)
     fold_t = np.array([fold_of.get(k, -1) for k in trip_keys])
 
     def num(c):
@@ -966,7 +968,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         k = gg.X.shape[1] // trips_in.size
         c = coef_pred[offsets[i] : offsets[i + 1]].reshape(trips_in.size, k)
         by_fleet = id(gg) in term_of and term_of[id(gg)].unseen_trip_mean == "fleet"
-        vehicles_of = np.array(["fleet" if by_fleet else trip_keys[t].split("/")[0] for t in trips_in])
+        vehicles_of = np.array(["fleet" if by_fleet else trip_vehicle[t] for t in trips_in])
         for vid in np.unique(vehicles_of):
             mine = vehicles_of == vid
             known_rows = mine & fitted_trip[trips_in]
@@ -1162,8 +1164,8 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     e_full = np.bincount(btrip, weights=corr_all_no_trip * dur_all, minlength=n_trips) / 3.6e6
     e_base_fit = np.bincount(trip_s, weights=np.nan_to_num(base) * dt_fit, minlength=n_trips) / 3.6e6
     trip_rows = []
-    for i, k in enumerate(trip_keys):
-        vid, tid = k.split("/", 1)
+    for i in range(len(trip_keys)):
+        vid, tid = str(trip_vehicle[i]), trip_ids[i]
         measured = None if not np.isfinite(e_meas[i]) else float(e_meas[i])
         # With no finding the diagnosed model is the baseline itself: the base re-fit
         # only exists to judge candidates fairly, not to change the prediction.

@@ -81,12 +81,16 @@ class FitSummary:
     warnings: list[str] = field(default_factory=list)
 
 
-def fold_of_trips(keys: list[str], folds: int, seed: int = 0) -> dict[str, int]:
-    """Trips dealt round-robin to folds after a seeded shuffle (every fold gets trips of every vehicle)."""
+def fold_of_trips(keys: list[str], vehicles: list[str], folds: int, seed: int = 0) -> dict[str, int]:
+    """Trips dealt round-robin to folds after a seeded shuffle (every fold gets trips of every vehicle).
+
+    ``vehicles`` is each key's vehicle id, given beside the key rather than parsed from it:
+    a vehicle id may hold a ``/`` ("depot/7"), which makes a ``vehicle/trip`` key ambiguous.
+    """
     rng = np.random.default_rng(seed)
     by_vehicle: dict[str, list[str]] = {}
-    for k in keys:
-        by_vehicle.setdefault(k.split("/")[0], []).append(k)
+    for k, v in zip(keys, vehicles, strict=True):
+        by_vehicle.setdefault(v, []).append(k)
     out = {}
     offset = 0
     for v in sorted(by_vehicle):
@@ -346,13 +350,15 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     s = {c: samples[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("segment_id", "elapsed_s", "dt_s", "speed_mps", "accel_mps2", "grade_pct", "altitude_smooth_m", "battery_power_w", "aux_power_w", "motor_torque_nm")}
     trip_key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
     trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
+    # (vehicle, trip) of each key, kept beside it: a "/" in a vehicle id makes the key unsplittable
+    key_parts = dict(zip(trip_keys, zip(trips["vehicle_id"].to_list(), trips["trip_id"].to_list(), strict=True), strict=True))
     code_of = {k: i for i, k in enumerate(trip_keys)}
     trip_code = np.array([code_of[k] for k in trip_key_s]) if samples.height else np.zeros(0, int)
     n_trips = len(trip_keys)
     has_batt = dict(zip(trip_keys, trips["has_battery_data"].to_list(), strict=True))
     battery_trips = [k for k in trip_keys if has_batt[k]]
     k_folds = max(1, min(folds, len(battery_trips)))
-    fold_of = fold_of_trips(battery_trips, k_folds, seed)
+    fold_of = fold_of_trips(battery_trips, [key_parts[k][0] for k in battery_trips], k_folds, seed)
     sample_fold = np.array([fold_of.get(k, -1) for k in trip_key_s]) if samples.height else np.zeros(0, int)
     sample_batt = sample_fold >= 0
     dt_s = s["dt_s"]
@@ -499,7 +505,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         # A battery trip predicted by the full fit (no other fold to learn from) was seen in fitting.
         heldout[m][fill & (trip_fold >= 0)] = False
         for i, k in enumerate(trip_keys):
-            if not vdata[k.split("/")[0]].free and m == "baseline" and trip_fold[i] >= 0:
+            if not vdata[key_parts[k][0]].free and m == "baseline" and trip_fold[i] >= 0:
                 heldout[m][i] = True  # nothing was fitted: the table's parameters
     if regression_fit is not None:
         e_reg = reg.predict_regression(regression_fit, features) * trips["distance_km"].to_numpy() / 100.0
@@ -522,7 +528,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     for m in MODELS:
         err[m] = np.full(n_trips, np.nan)
         for i, k in enumerate(trip_keys):
-            v, t = k.split("/", 1)
+            v, t = key_parts[k]
             p = pred[m][i]
             pred_rows.append({"vehicle_id": v, "trip_id": t, "model": m, "energy_kwh_measured": measured_col[i], "energy_kwh_predicted": None if not np.isfinite(p) else float(p), "heldout": bool(heldout[m][i]), "fit_id": fit_id})
             if measured_col[i] is not None and np.isfinite(p):
@@ -531,7 +537,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
                 rmse = float(np.sqrt(sample_err_sq[m][i] / batt_time[i])) if (m in sample_err_sq and batt_time[i] > 0) else None
                 stats_rows.append({"vehicle_id": v, "trip_id": t, "model": m, "energy_error_kwh": float(e), "energy_error_pct": float(err[m][i]), "power_rmse_w": rmse, "residual_mean_w": (float(sample_res[m][i] / batt_time[i]) if (m in sample_res and batt_time[i] > 0) else None), "fit_id": fit_id})
     summary_rows = []
-    veh_of_trip = np.array([k.split("/")[0] for k in trip_keys])
+    veh_of_trip = np.array([key_parts[k][0] for k in trip_keys])
     for m in MODELS:
         for vid in [None, *sorted(vdata)]:
             sel = np.isfinite(err[m]) & heldout[m] & (trip_fold >= 0) & ((veh_of_trip == vid) if vid else True)
@@ -597,7 +603,7 @@ def _battery_fits(samples: pl.DataFrame, trip_key_s: np.ndarray, has_batt: dict,
         key = trip_key_s[a]
         if not has_batt.get(key) or np.isfinite(soc_all[a:b]).sum() < 10 or b - a < 60:
             continue
-        v, t = key.split("/", 1)
+        v, t = samples["vehicle_id"][int(a)], samples["trip_id"][int(a)]
         try:
             fit = battery_model.identify_battery(u_all[a:b], i_all[a:b], soc_all[a:b], t_all[a:b], segment_id=seg_all[a:b])
             voltage[a:b] = battery_model.predict_terminal_voltage(fit, soc_all[a:b], i_all[a:b], t_all[a:b], segment_id=seg_all[a:b])
