@@ -41,6 +41,22 @@ def pytest_setup_options():
 
 
 @pytest.fixture(scope="session")
+def _browser_tmp(tmp_path_factory):
+    return tmp_path_factory.mktemp("chromium-tmp")
+
+
+@pytest.fixture(autouse=True)
+def _chromium_temp_in_pytest_tmp(_browser_tmp, monkeypatch):
+    """Chromium's singleton-socket folders go under pytest's temporary root, not /tmp.
+
+    ChromeDriver stops the browser without letting it remove its
+    ``org.chromium.Chromium.*`` folder from ``$TMPDIR``: one left per browser test,
+    hundreds in /tmp after a day of runs. Under pytest's root they go with it.
+    """
+    monkeypatch.setenv("TMPDIR", str(_browser_tmp))
+
+
+@pytest.fixture(scope="session")
 def analysed_db(tmp_path_factory):
     """A small simulated fleet (3 vehicles x 8 trips, heater load concealed), ingested, fitted and diagnosed.
 
