@@ -103,6 +103,25 @@ def trip_key(vehicle_id: str, trip_id: str) -> str:
     """Trip key as written in reports: ``vehicle_id/trip_id`` (diagnosis_report.md)."""
     return f"{vehicle_id}/{trip_id}"
 
+
+def unique_trip_keys(trips: pl.DataFrame) -> list[str]:
+    """``trip_key`` of every row of a trips frame; ValueError when two trips share one.
+
+    Ids may hold a ``/``, so vehicle "EV/02" trip "T1" and vehicle "EV" trip "02/T1"
+    are both ``EV/02/T1``: the models key trips by it, and would merge the two.
+    """
+    keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
+    if len(set(keys)) < len(keys):
+        seen: dict[str, tuple[str, str]] = {}
+        for key, v, t in zip(keys, trips["vehicle_id"].to_list(), trips["trip_id"].to_list(), strict=True):
+            if key in seen:
+                raise ValueError(
+                    f"trip_key_ambiguous: vehicle {seen[key][0]!r} trip {seen[key][1]!r} and vehicle {v!r} trip {t!r} "
+                    f"both read as {key!r} in reports; rename one of the ids and ingest again"
+                )
+            seen[key] = (v, t)
+    return keys
+
 # Per-sample modelled power of a fit (Parquet beside the database, view sample_predictions).
 PREDICTION_COLUMNS = {
     "vehicle_id": pl.String(),

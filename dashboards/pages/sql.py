@@ -18,7 +18,7 @@ from dash import Input, Output, State, ctx, dash_table, dcc, html, no_update
 
 from dashboards import ids
 from dashboards.queries import sql as queries
-from pipeline.store.query import QueryFailed, QueryRefused, QueryTimeout
+from pipeline.store.query import QueryFailed, QueryRefused, QueryTimeout, csv_text
 
 log = logging.getLogger(__name__)
 
@@ -163,8 +163,7 @@ def sql_csv(db_path, query_text):
         text, kind = _failure(exc)
         return None, _message(text, kind)
     note = f" (cut at the row limit of {queries.ROW_LIMIT:,})" if truncated else ""
-    nested = [pl.Series(c, [_cell(v) for v in frame[c].to_list()], dtype=pl.String) for c, t in frame.schema.items() if t.is_nested()]
-    csv = frame.with_columns(nested).write_csv()
+    csv = csv_text(frame)
     return {"content": csv, "filename": "evpipe-query.csv", "type": "text/csv"}, _message(f"Downloaded {frame.height:,} rows as CSV{note}.", "ok")
 
 

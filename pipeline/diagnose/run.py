@@ -46,6 +46,7 @@ from pipeline.models.speed_scale import (
     trip_speed_factors,
     vehicle_speed_scales,
 )
+from pipeline.schema import unique_trip_keys
 from pipeline.store import db as store
 from pipeline.store.sample_files import require_samples
 
@@ -221,7 +222,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     if not trips["has_battery_data"].any():
         raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")
     vp = _vehicle_params(params)
-    trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
+    trip_keys = unique_trip_keys(trips)
     # per trip code, from the column: a "/" in a vehicle id ("depot/7") makes the key unsplittable
     trip_vehicle = trips["vehicle_id"].to_numpy().astype(str)
     trip_ids = trips["trip_id"].to_list()

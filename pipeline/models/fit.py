@@ -47,6 +47,7 @@ from pipeline.models.speed_scale import (
     trip_speed_factors,
     vehicle_speed_scales,
 )
+from pipeline.schema import unique_trip_keys
 from pipeline.store import db as store
 from pipeline.store.paths import predictions_dir
 from pipeline.store.sample_files import require_samples
@@ -349,7 +350,7 @@ def _remove_old_predictions(root: Path, keep: str) -> None:
 def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: FitSummary) -> dict[str, pl.DataFrame]:
     s = {c: samples[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("segment_id", "elapsed_s", "dt_s", "speed_mps", "accel_mps2", "grade_pct", "altitude_smooth_m", "battery_power_w", "aux_power_w", "motor_torque_nm")}
     trip_key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
-    trip_keys = (trips["vehicle_id"] + "/" + trips["trip_id"]).to_list()
+    trip_keys = unique_trip_keys(trips)
     # (vehicle, trip) of each key, kept beside it: a "/" in a vehicle id makes the key unsplittable
     key_parts = dict(zip(trip_keys, zip(trips["vehicle_id"].to_list(), trips["trip_id"].to_list(), strict=True), strict=True))
     code_of = {k: i for i, k in enumerate(trip_keys)}

@@ -84,7 +84,8 @@ class RegressionFit:
 
 
 def _matrix(features: pl.DataFrame, names, fill, vehicles: tuple[str, ...] = ()):
-    x = features.select([pl.col(n).fill_null(fill[n]).fill_nan(fill[n]) for n in names]).to_numpy()
+    # (with no feature left, a frame of no columns has no rows: the vehicle dummies stand alone)
+    x = features.select([pl.col(n).fill_null(fill[n]).fill_nan(fill[n]) for n in names]).to_numpy() if names else np.zeros((features.height, 0))
     # Vehicle fixed effects: one dummy per vehicle but the first (the intercept's).
     dummies = [(features["vehicle_id"] == v).cast(pl.Float64).to_numpy()[:, None] for v in vehicles[1:]]
     x = np.hstack([x, *dummies]) if dummies else x

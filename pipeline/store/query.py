@@ -30,6 +30,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import math
 import re
 import shutil
 import threading
@@ -320,18 +321,45 @@ def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> st
     """``csv``, ``json`` or ``table``; a table wider than ``width`` (default: the terminal's) is
     printed one record per block, column and value per line, as psql's expanded display."""
     if fmt == "csv":
-        # CSV has no lists or structs: such a column is written as its JSON text
-        nested = [c for c, t in frame.schema.items() if t.is_nested()]
-        if nested:
-            frame = frame.with_columns(pl.Series(c, [None if v is None else json.dumps(v, default=str) for v in frame[c].to_list()], dtype=pl.String) for c in nested)
-        return frame.write_csv()
+        return csv_text(frame)
     if fmt == "json":
-        return json.dumps(frame.to_dicts(), default=str, indent=1) + "\n"
+        # allow_nan=False: a bare NaN or Infinity is not JSON (they are null, as _json_safe leaves them)
+        return json.dumps([{k: _json_safe(v) for k, v in row.items()} for row in frame.to_dicts()], default=str, indent=1, allow_nan=False) + "\n"
     table = _markdown_table(frame)
     width = width or shutil.get_terminal_size((120, 24)).columns
     if frame.height and frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
         return _records(frame)
     return table
+
+
+def csv_text(frame: pl.DataFrame) -> str:
+    """A result as CSV: lists and structs as their JSON text, blobs as hex, durations and other
+    Python objects (INTERVAL) as their text.
+
+    Polars' CSV writer takes none of those ("csv writer does not support object dtype",
+    "duration[us] cannot be written to CSV").
+    """
+    nested = [c for c, t in frame.schema.items() if t.is_nested()]
+    other = [c for c, t in frame.schema.items() if not t.is_nested() and (t in (pl.Object, pl.Binary) or isinstance(t, pl.Duration))]
+    if nested or other:
+        frame = frame.with_columns(
+            *(pl.Series(c, [None if v is None else json.dumps(_json_safe(v), default=str) for v in frame[c].to_list()], dtype=pl.String) for c in nested),
+            *(pl.Series(c, [None if v is None else (bytes(v).hex() if isinstance(v, bytes | bytearray | memoryview) else str(v)) for v in frame[c].to_list()], dtype=pl.String) for c in other),
+        )
+    return frame.write_csv()
+
+
+def _json_safe(v):
+    """A value JSON can hold: NaN and infinities as null, inside lists and structs too."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, bytes | bytearray | memoryview):
+        return bytes(v).hex()
+    return v
 
 
 def _records(frame: pl.DataFrame) -> str:

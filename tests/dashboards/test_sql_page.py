@@ -75,6 +75,9 @@ def test_csv_download_has_the_rows(analysed_db):
     download, message = sql_csv(analysed_db, "select vehicle_id, count(*) as n from trips group by 1 order by 1")
     lines = download["content"].strip().splitlines()
     assert lines[0] == "vehicle_id,n" and len(lines) == 1 + 3
+    # an INTERVAL column (a trip's duration) was an HTTP 500: polars' CSV writer takes no Python objects
+    durations, _ = sql_csv(analysed_db, "select trip_id, end_time - start_time as duration from trips order by 1 limit 1")
+    assert durations["content"].splitlines()[0] == "trip_id,duration" and ":" in durations["content"].splitlines()[1]
     refused, msg = sql_csv(analysed_db, "CREATE TABLE x AS SELECT 1")
     assert refused is None and msg.children.startswith("Refused")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import polars as pl
+import pytest
 
 from dashboards.queries.explorer import resolve_trip_key, trip_data
 from pipeline import run
@@ -44,3 +45,14 @@ def test_vehicles_depot_1_and_depot_2_stay_two_vehicles(tmp_path):
     data = trip_data(db, f"depot/2/{trip_id}")
     assert data.summary is not None and data.summary["vehicle_id"] == "depot/2"
     assert data.samples.height == data.summary["n_samples"]
+
+
+def test_two_trips_whose_keys_read_alike_are_refused_by_name():
+    """Vehicle "EV/02" trip "T1" and vehicle "EV" trip "02/T1" are both ``EV/02/T1`` in a report:
+    the models would have merged them into one trip; `fit` and `diagnose` now stop, naming both."""
+    from pipeline.schema import unique_trip_keys
+
+    trips = pl.DataFrame({"vehicle_id": ["EV/02", "EV", "EV"], "trip_id": ["T1", "02/T1", "T2"]})
+    with pytest.raises(ValueError, match=r"trip_key_ambiguous: vehicle 'EV/02' trip 'T1' and vehicle 'EV' trip '02/T1'"):
+        unique_trip_keys(trips)
+    assert unique_trip_keys(trips[1:]) == ["EV/02/T1", "EV/T2"]

@@ -40,3 +40,15 @@ def test_trip_without_the_log_takes_its_vehicles_mean():
     fit = fit_regression(_features(speed, aux), 8.0 + 0.1 * speed + aux)
     assert predict_regression(fit, _features([40.0], [None]))[0] == pytest.approx(12.0 + aux.mean())
     assert predict_regression(fit, _features([40.0], [None], vehicle="other"))[0] == pytest.approx(12.0)
+
+
+def test_trips_that_repeat_one_cycle_leave_the_vehicle_means():
+    """Two vehicles each driving the same two logged cycles (a dyno programme): no feature takes
+    three values, so none is kept. The fit stopped with numpy's "all the input array dimensions
+    ... must match" (no columns gave no rows beside the dummies); each vehicle's mean stands."""
+    speed = np.array([30.0, 60.0, 30.0, 60.0, 30.0, 60.0, 30.0, 60.0])
+    frame = pl.concat([_features(speed[:4], [0.0] * 4, vehicle="a"), _features(speed[4:], [0.0] * 4, vehicle="b")])
+    y = np.array([14.0, 15.0, 14.0, 15.0, 18.0, 19.0, 18.0, 19.0])
+    fit = fit_regression(frame, y)
+    assert fit.features == ()
+    assert predict_regression(fit, frame) == pytest.approx([14.5] * 4 + [18.5] * 4)

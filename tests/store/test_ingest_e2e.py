@@ -304,6 +304,23 @@ def test_table_output_wider_than_the_terminal_is_shown_as_records():
     assert lines[-1] == "(2 rows)" and max(map(len, lines)) <= 80
 
 
+def test_csv_and_json_output_take_intervals_blobs_and_non_finite_numbers(tmp_path):
+    """`evpipe sql --format csv` stopped on an INTERVAL or BLOB column ("csv writer does not
+    support object dtype", "duration cannot be written to CSV"), and `--format json` wrote bare
+    NaN and Infinity, which no JSON parser reads."""
+    import json
+
+    from pipeline.store.query import format_result, run_query
+
+    db = tmp_path / "empty.duckdb"
+    duckdb.connect(str(db)).close()
+    frame = run_query(db, "select interval 90 minute as i, timestamp '2026-01-02' - timestamp '2026-01-01' as d, 'ab'::blob as b, "
+                          "[1.0, 'nan'::double] as l, 1.0 / 0 as x, 'nan'::double as n")
+    csv = format_result(frame, "csv").splitlines()
+    assert csv == ["i,d,b,l,x,n", '1:30:00,"1 day, 0:00:00",6162,"[1.0, null]",inf,NaN']
+    assert json.loads(format_result(frame, "json")) == [{"i": "1:30:00", "d": "1 day, 0:00:00", "b": "6162", "l": [1.0, None], "x": None, "n": None}]
+
+
 def test_one_trip_in_two_files_of_a_run_is_reported(tmp_path):
     """The contract keeps a trip in one file; two files with different content for it leave
     the later file's version, and the run says so (it used to pass as '1 new, 1 replaced')."""
