@@ -78,6 +78,36 @@ def battery_channels_unusable(voltage_v: np.ndarray, current_a: np.ndarray) -> C
     )
 
 
+STUCK_CURRENT_SPAN_A = 0.5
+"""A pack current whose range over a driven trip is below this is stuck, not measured: driving
+moves it by tens to hundreds of amperes within seconds."""
+MOVING_MPS = 2.0
+
+
+def current_stuck(current_a: np.ndarray, speed_mps: np.ndarray) -> CleaningEvent | None:
+    """The event that drops a trip's battery channels when the current never moves while the car does.
+
+    An outside trial logged a trip's current as 0 A throughout: the trip was stored with
+    0.000 kWh measured over several km (its SOC fell 1 %), no rule spoke, and `fit` trained on
+    it, its physics_residual MAPE went from 0.3 % to 44 % on the other trips. Such a trip is kept
+    as one logged without battery data.
+    """
+    i = np.asarray(current_a, float)
+    good = np.isfinite(i)
+    moving = np.asarray(speed_mps, float) > MOVING_MPS
+    if good.sum() < 10 or (moving & good).sum() < 10:
+        return None
+    span = float(np.ptp(i[good]))
+    if span >= STUCK_CURRENT_SPAN_A:
+        return None
+    return CleaningEvent(
+        "battery_current_stuck", "nulled", int(good.sum()),
+        f"battery current within {span:.3g} A ({float(np.median(i[good])):.3g} A) over the whole trip while the vehicle drove "
+        f"{int((moving & good).sum())} samples above {MOVING_MPS * 3.6:.0f} km/h: a stuck or unwired sensor; battery voltage and current dropped, "
+        "the trip kept as one logged without them",
+    )
+
+
 def soc_as_percent(soc_pct: np.ndarray) -> tuple[np.ndarray, list[CleaningEvent]]:
     """SOC logged as a fraction (0-1 over the whole trip) scaled to percent, with an event.
 

@@ -114,6 +114,9 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     if has_battery and (ev_units := battery.battery_channels_unusable(u, i)) is not None:
         events.append(ev_units)
         has_battery = False
+    if has_battery and (ev_stuck := battery.current_stuck(i, v_mps)) is not None:
+        events.append(ev_stuck)
+        has_battery = False
     batt_repaired = np.zeros(trip.height, bool)
     if has_battery:
         u, i, batt_repaired, ev = battery.clean_voltage_current(u, i, t_s, period)

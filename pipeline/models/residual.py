@@ -173,7 +173,7 @@ def fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGr
 
 
 def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGradientBoostingRegressor | None:
-    """Fit the learner on the given block rows; None when too few or when it does not generalise.
+    """Fit the learner on the given block rows; None when too few (under 50 blocks or 3 trips) or when it does not generalise.
 
     Whether it generalises is checked on trips held out of ``rows`` (a third
     of the trips, whole): the correction is kept only when it lowers their
@@ -186,24 +186,27 @@ def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistG
     if use.size < 50:
         return None
     trips = np.unique(table.trip_key[use])
-    if trips.size >= 3:
-        rng = np.random.default_rng(seed)
-        held = set(rng.choice(trips, size=max(1, trips.size // 3), replace=False).tolist())
-        is_held = np.array([k in held for k in table.trip_key[use]])
-        probe = _fit_on(table, use[~is_held], seed)
-        rows_h = use[is_held]
-        y = table.residual_w[rows_h]
-        c = predict_correction(probe, table, rows_h)
-        # Judged on what the model is for: the held-out trips' energy, and not at
-        # the cost of their power error.
-        _, trip_of = np.unique(table.trip_key[rows_h], return_inverse=True)
-        dur = table.duration_s[rows_h]
-        e_none = np.bincount(trip_of, weights=y * dur)
-        e_model = np.bincount(trip_of, weights=(y - c) * dur)
-        energy_ok = np.sum(e_model**2) <= (1.0 - MIN_GAIN) * np.sum(e_none**2)
-        power_ok = np.mean((y - c) ** 2) <= np.mean(y**2)
-        if not (energy_ok and power_ok):
-            return None
+    if trips.size < 3:
+        # no trip to hold out beside two to learn from: a correction that cannot be checked is
+        # not used (learnt from one trip it took a two-trip vehicle from 0.3 % to 4.3 % MAPE)
+        return None
+    rng = np.random.default_rng(seed)
+    held = set(rng.choice(trips, size=max(1, trips.size // 3), replace=False).tolist())
+    is_held = np.array([k in held for k in table.trip_key[use]])
+    probe = _fit_on(table, use[~is_held], seed)
+    rows_h = use[is_held]
+    y = table.residual_w[rows_h]
+    c = predict_correction(probe, table, rows_h)
+    # Judged on what the model is for: the held-out trips' energy, and not at
+    # the cost of their power error.
+    _, trip_of = np.unique(table.trip_key[rows_h], return_inverse=True)
+    dur = table.duration_s[rows_h]
+    e_none = np.bincount(trip_of, weights=y * dur)
+    e_model = np.bincount(trip_of, weights=(y - c) * dur)
+    energy_ok = np.sum(e_model**2) <= (1.0 - MIN_GAIN) * np.sum(e_none**2)
+    power_ok = np.mean((y - c) ** 2) <= np.mean(y**2)
+    if not (energy_ok and power_ok):
+        return None
     return _fit_on(table, use, seed)
 
 

@@ -185,6 +185,19 @@ def test_a_battery_channel_in_other_units_drops_the_trips_battery_data(column, f
     assert "battery_outlier" not in by_rule(cleaned.events)
 
 
+def test_a_current_stuck_at_zero_while_driving_drops_the_trips_battery_data():
+    """A trip logged with 0 A throughout was stored with 0.000 kWh measured over several km, no
+    rule spoke, and `fit` trained on it (physics_residual MAPE 0.3 -> 44 % on the other trips)."""
+    trip = make_trip()
+    cleaned = clean_trip(trip.with_columns(battery_current_a=pl.lit(0.0)))
+    assert not cleaned.has_battery_data
+    (event,) = [e for e in cleaned.events if e.rule == "battery_current_stuck"]
+    assert event.action == "nulled" and "within 0 A (0 A)" in event.detail, event.detail
+    # a standing car's current may sit still: a parked trip keeps its data
+    parked = clean_trip(trip.with_columns(speed_kmh=pl.lit(0.0), battery_current_a=pl.lit(-3.0)))
+    assert parked.has_battery_data and "battery_current_stuck" not in by_rule(parked.events)
+
+
 def test_a_few_outliers_do_not_drop_the_battery_data():
     """Under a fifth of the samples out of range is glitches: interpolated, battery data kept."""
     trip = make_trip()

@@ -47,3 +47,18 @@ def test_a_channel_no_trip_logs_does_not_stop_the_learner():
     model = res.fit_correction(table, rows, seed=0)
     assert model is not None
     assert np.mean(np.abs(res.predict_correction(model, table, rows) - y)) < 0.1 * np.mean(np.abs(y))
+
+
+def test_a_correction_learnt_from_two_trips_is_not_used():
+    """With fewer than three trips none can be held out to check the correction, and it was used
+    unchecked: a vehicle with two battery trips learnt each fold's correction from one trip, and
+    its physics_residual MAPE went from the baseline's 0.3 % to 4.3 %. On six trips a residual
+    that follows the temperature is learnt as before."""
+    s = _samples(12, [True] * 12, seed=1)
+    t = res.block_table(s, np.zeros(s.height))
+    y = 50.0 * t.features[:, t.feature_names.index("ambient_temp_c")]
+    table = res.BlockTable(t.features, t.feature_names, y, t.duration_s, t.trip_key, t.sample_block)
+    two = np.flatnonzero(np.isin(t.trip_key, ["v0/t0", "v1/t1"]))
+    assert res.fit_correction(table, two, seed=0) is None
+    three = np.flatnonzero(np.isin(t.trip_key, ["v0/t0", "v1/t1", "v0/t2", "v1/t3", "v0/t4", "v1/t5"]))
+    assert res.fit_correction(table, three, seed=0) is not None
