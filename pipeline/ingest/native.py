@@ -630,15 +630,36 @@ def read_vehicles(directory: Path) -> tuple[pl.DataFrame, list[str]]:
         if "vehicle_id" not in raw.columns:
             warnings.append(f"{p}: vehicle_table_invalid: no vehicle_id column")
             continue
-        frames.append(
-            raw.select(
-                [
-                    (pl.col(c).cast(pl.String, strict=False).cast(t, strict=False) if c in raw.columns else pl.lit(None, t)).alias(c)
-                    for c, t in VEHICLE_COLUMNS.items()
-                ]
-            )
-        )
+        # values as text, trimmed as the logs' ids are (" EV02 " is EV02, " 1264.1 " a number);
+        # blank is null
+        text = raw.select(
+            [
+                (pl.col(c).cast(pl.String, strict=False).str.strip_chars().replace("", None) if c in raw.columns else pl.lit(None, pl.String)).alias(c)
+                for c in VEHICLE_COLUMNS
+            ]
+        ).with_row_index("_row")
+        typed = text.with_columns(pl.col(c).cast(t, strict=False) for c, t in VEHICLE_COLUMNS.items() if t != pl.String())
+        for c, t in VEHICLE_COLUMNS.items():
+            if t == pl.String():
+                continue
+            bad = typed.filter(pl.col(c).is_null() & text[c].is_not_null())
+            if bad.height:
+                what = ", ".join(f"{v or '?'}: {x!r}" for v, x in list(zip(bad["vehicle_id"].to_list(), text[c].gather(bad["_row"]).to_list(), strict=True))[:5])
+                warnings.append(f"{p}: vehicle_table_value_unreadable: {c} is not a number ({what}); left blank, so the models identify it or take a default")
+        if (missing := typed.filter(pl.col("vehicle_id").is_null()).height) > 0:
+            warnings.append(f"{p}: vehicle_table_invalid: {missing} row{'s' if missing != 1 else ''} without a vehicle_id, ignored")
+        typed = typed.filter(pl.col("vehicle_id").is_not_null())
+        dupes = typed.filter(pl.col("vehicle_id").is_duplicated())["vehicle_id"].unique(maintain_order=True).to_list()
+        if dupes:
+            warnings.append(f"{p}: vehicle_table_duplicate: {', '.join(dupes[:5])} listed more than once; the last row kept")
+        frames.append((p, typed.drop("_row")))
     if not frames:
         return pl.DataFrame(schema=VEHICLE_COLUMNS), warnings
-    table = pl.concat(frames).unique("vehicle_id", keep="last", maintain_order=True)
+    seen: dict[str, Path] = {}
+    for p, f in frames:
+        for vid in f["vehicle_id"].unique(maintain_order=True).to_list():
+            if vid in seen and seen[vid] != p:
+                warnings.append(f"{p}: vehicle_table_duplicate: {vid} also in {seen[vid]}; this file's row kept")
+            seen[vid] = p
+    table = pl.concat([f for _, f in frames]).unique("vehicle_id", keep="last", maintain_order=True)
     return table, warnings
