@@ -348,6 +348,11 @@ def ingest(
                     summary=summary,
                     final=final,
                 )
+                if final:
+                    for f, v, t in writes.remove_trips_gone_from_files(con, run_id, reread, seen):
+                        note = f"{f}: trip_gone_from_file: {v}/{t} is no longer in this file: removed from trips"
+                        log.warning("%s", note)
+                        summary.messages.append(note)
             first = False
             batch_n += 1
             batch, touched = [], []
@@ -379,6 +384,8 @@ def ingest(
 
         pending_samples = 0
         stored_by: dict[tuple[str, str], str] = {}  # trip -> file of this run that stored it
+        reread: dict[str, set[tuple[str, str]]] = {}  # file read this run -> the trips it holds now
+        seen: set[tuple[str, str]] = set()  # every trip a file of this run holds, however it fared
         executor = executor.resolved(len(tasks))
         if len(tasks):
             log.info("%d changed files on the %s executor%s", len(tasks), executor.kind, f" ({executor.n_workers} workers)" if executor.kind != "local" else "")
@@ -397,6 +404,10 @@ def ingest(
                         log.warning("%s", f"{task.path}: {note}")
                     stored_by[(t.vehicle_id, t.trip_id)] = task.path
             summary.add(fr)
+            held = {(t.vehicle_id, t.trip_id) for t in fr.trips} | {(q["vehicle_id"], q["trip_id"]) for q in fr.quarantine if q["trip_id"] is not None}
+            seen |= held
+            if fr.status != "quarantined":  # a file that cannot be read says nothing of what it holds
+                reread[fr.path] = held
             if fr.status == "quarantined":
                 log.warning("%s", f"{task.path}: quarantined: {fr.message}")
             for q in fr.quarantine:

@@ -59,9 +59,56 @@ def _insert(con: duckdb.DuckDBPyConnection, table: str, frame: pl.DataFrame) -> 
         con.unregister("_batch_frame")
 
 
+MODEL_OUTPUT_TABLES = ("trip_predictions", "trip_model_stats", "battery_fits")
+"""Per-trip rows of `evpipe fit` and `evpipe diagnose`: they describe the content that was fitted,
+so a trip whose content is replaced or removed loses them until the next fit."""
+
+
+def _delete_trips_rows(con, tables, keys: pl.DataFrame) -> None:
+    con.register("_keys", keys.to_arrow())
+    try:
+        for table in tables:
+            con.execute(f"delete from {table} using _keys k where {table}.vehicle_id = k.vehicle_id and {table}.trip_id = k.trip_id")
+    finally:
+        con.unregister("_keys")
+
+
+def remove_trips_gone_from_files(con, run_id: int, reread: dict[str, set[tuple[str, str]]], seen: set[tuple[str, str]]) -> list[tuple[str, str, str]]:
+    """Delete the trips that a file read again this run no longer holds; ``(file, vehicle, trip)`` of each.
+
+    ``reread`` is each file this run read (not quarantined) with the trips it holds now, ``seen``
+    every trip any file of the run holds: a trip moved to another file stays. The file is the
+    trip's source, so a trip renamed in it (T001 -> T001-fixed) or cut out of it is gone, not kept
+    beside its successor (a trial counted such a trip twice in the fleet's totals, unremarked).
+    Each is named in the file's ``ingested_files.message`` of this run.
+    """
+    if not reread:
+        return []
+    con.register("_reread", pl.DataFrame({"source_file": list(reread)}, schema={"source_file": pl.String}).to_arrow())
+    try:
+        rows = con.execute("select source_file, vehicle_id, trip_id from trips where source_file in (select source_file from _reread) order by 1, 2, 3").fetchall()
+    finally:
+        con.unregister("_reread")
+    gone = [(f, v, t) for f, v, t in rows if (v, t) not in seen]
+    if not gone:
+        return []
+    keys = pl.DataFrame([(v, t) for _, v, t in gone], schema=["vehicle_id", "trip_id"], orient="row")
+    _delete_trips_rows(con, ("trips", *MODEL_OUTPUT_TABLES), keys)
+    by_file: dict[str, list[str]] = {}
+    for f, v, t in gone:
+        by_file.setdefault(f, []).append(f"{v}/{t}")
+    for f, trips in by_file.items():
+        note = f"trip_gone_from_file: {', '.join(trips[:10])}{' ...' if len(trips) > 10 else ''} no longer in this file: removed from trips"
+        con.execute(
+            "update ingested_files set message = case when coalesce(message, '') = '' then ? else message || '; ' || ? end where run_id = ? and source_file = ?",
+            [note, note, run_id, f],
+        )
+    return gone
+
+
 def write_batch(con, *, run_id, started, source, root, results, touched, vehicles, summary, final) -> None:
     now = dt.datetime.now(dt.UTC)
-    trip_rows, event_rows, q_rows, file_rows, replaced_keys = [], [], [], [], []
+    trip_rows, event_rows, q_rows, file_rows, replaced_keys, unchanged = [], [], [], [], [], []
     for fr in results:
         for q in fr.quarantine:
             q_rows.append({"run_id": run_id, "source_file": fr.path, **q, "quarantined_at": now})
@@ -88,6 +135,8 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
                 event_rows.append(
                     {"run_id": run_id, "vehicle_id": t.vehicle_id, "trip_id": t.trip_id, "source_file": fr.path, "rule": e.rule, "action": e.action, "n_samples": e.n_samples, "detail": e.detail}
                 )
+            if t.status == "unchanged":
+                unchanged.append((t.vehicle_id, t.trip_id, fr.path))
             if not t.stored:
                 continue
             replaced_keys.append((t.vehicle_id, t.trip_id))
@@ -100,6 +149,21 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
         con.register("_replaced", keys.to_arrow())
         con.execute("delete from trips using _replaced r where trips.vehicle_id = r.vehicle_id and trips.trip_id = r.trip_id")
         con.unregister("_replaced")
+        # the models' rows describe the content they fitted (a trial's example query showed a
+        # shortened trip's new distance beside its old measured and predicted energy)
+        _delete_trips_rows(con, MODEL_OUTPUT_TABLES, keys)
+    if unchanged:
+        # a trip moved to another file unchanged is that file's now: the file it left no longer
+        # holds it, and reading that file again must not take the trip for one cut out of it
+        moved = pl.DataFrame(unchanged, schema=["vehicle_id", "trip_id", "source_file"], orient="row")
+        con.register("_unchanged", moved.to_arrow())
+        try:
+            con.execute(
+                "update trips set source_file = u.source_file from _unchanged u "
+                "where trips.vehicle_id = u.vehicle_id and trips.trip_id = u.trip_id and trips.source_file <> u.source_file"
+            )
+        finally:
+            con.unregister("_unchanged")
     if trip_rows:
         # One trip in two files of a batch: the later content replaces the earlier, as across batches.
         trip_rows = list({(r["vehicle_id"], r["trip_id"]): r for r in trip_rows}.values())

@@ -393,3 +393,54 @@ def test_frozen_gps_or_a_speed_in_mph_is_not_read_as_a_tyre_radius(tmp_path):
     rules = q(db, "select trip_id, rule from cleaning_events where rule like 'speed_scale%' order by trip_id")
     assert rules == [("mph", "speed_scale_implausible")], rules
     assert q(db, "select round(max_speed_kmh) from trips where trip_id = 'mph'")[0][0] < 60  # kept as logged
+
+
+def test_a_trip_renamed_or_cut_out_of_its_file_is_removed_and_named(tmp_path):
+    """A trial renamed T001 to T001-fixed inside its file and ingested again: the run said
+    "1 new, 0 replaced", and trips held both (the fleet's totals counted the trip twice), with
+    no message; a trip cut out of a two-trip file stayed too. Now the file is the trips' source:
+    what it no longer holds is removed and named. A trip moved to another file stays."""
+    src = tmp_path / "logs"
+    src.mkdir()
+    a, b, c = (make_trip(300, vehicle_id="v0", trip_id=t, seed=i) for i, t in enumerate(("t1", "t2", "t3")))
+    pl.concat([a, b]).write_parquet(src / "two.parquet")
+    c.write_parquet(src / "one.parquet")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    # t1 renamed in its file; t3 moved, unchanged, into the same file from its own (now deleted)
+    pl.concat([a.with_columns(trip_id=pl.lit("t1-fixed")), b, c]).write_parquet(src / "two.parquet")
+    (src / "one.parquet").unlink()
+    s = run.ingest(src, db)
+    assert (s.trips_new, s.trips_unchanged) == (1, 2)
+    assert q(db, "select trip_id, regexp_extract(source_file, '[^/]+$') from trips order by 1") == [("t1-fixed", "two.parquet"), ("t2", "two.parquet"), ("t3", "two.parquet")]
+    assert any("trip_gone_from_file: v0/t1 is no longer in this file" in m for m in s.messages), s.messages
+    (msg,) = q(db, "select message from ingested_files where run_id = 2 and source_file like '%two.parquet'")
+    assert "trip_gone_from_file: v0/t1 no longer in this file: removed from trips" in msg[0]
+    assert run_checks(db)["trips_samples_count"] == 0
+    # cut out: t2 leaves the file; t3, which moved here, is this file's now
+    pl.concat([a.with_columns(trip_id=pl.lit("t1-fixed")), c]).write_parquet(src / "two.parquet")
+    run.ingest(src, db)
+    assert q(db, "select trip_id from trips order by 1") == [("t1-fixed",), ("t3",)]
+
+
+def test_a_replaced_trip_loses_the_model_rows_of_its_old_content(tmp_path):
+    """A trip shortened and ingested again kept its old trip_predictions: the bundled example
+    query showed its new distance beside the old measured and predicted energy. Its model rows
+    go with its content, until `evpipe fit` runs again; the other trips keep theirs."""
+    from pipeline.models.fit import fit
+
+    src = tmp_path / "logs"
+    src.mkdir()
+    for i in range(4):
+        make_trip(900, vehicle_id="v0", trip_id=f"t{i}", seed=i).write_parquet(src / f"t{i}.parquet")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    fit(db)
+    before = dict(q(db, "select trip_id, count(*) from trip_predictions group by 1"))
+    assert before == {f"t{i}": 3 for i in range(4)}
+    make_trip(900, vehicle_id="v0", trip_id="t0", seed=0).head(600).write_parquet(src / "t0.parquet")
+    assert run.ingest(src, db).trips_replaced == 1
+    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == {f"t{i}": 3 for i in range(1, 4)}
+    assert q(db, "select count(*) from trip_model_stats where trip_id = 't0'") == [(0,)]
+    fit(db)
+    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == before
