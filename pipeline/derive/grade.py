@@ -177,7 +177,7 @@ def grade_from_altitude(distance_m: np.ndarray, altitude_m: np.ndarray, noise_fa
     elif np.ptp(z[good]) == 0.0:
         reason = "altitude constant over the whole trip (no elevation source)"
     elif (d[-1] - d[0]) < 4 * GRID_STEP_M:
-        reason = "trip too short to take a gradient"
+        reason = f"trip covers {d[-1] - d[0]:.0f} m, too little distance to take a gradient"
     if reason:
         flat = np.full(n, float(np.nanmedian(z)) if good.any() else np.nan)
         return GradeResult(np.zeros(n), flat, 0.0, 0.0, float("nan"), n_bridged, False, reason)

@@ -231,6 +231,25 @@ def _trip_energy(values: np.ndarray, dt_s: np.ndarray, trip_codes: np.ndarray, n
     return np.bincount(trip_codes, weights=np.nan_to_num(values) * dt_s, minlength=n_trips) / 3.6e6
 
 
+def _why_no_trips(db_path: Path) -> str:
+    """What the ingestion runs say about an empty trips table: nothing ingested, or all quarantined."""
+    con = store.connect_readonly(db_path)
+    try:
+        files, quarantined, rejected = con.execute(
+            "select count(distinct source_file), count(distinct source_file) filter (where status = 'quarantined'), coalesce(sum(trips_rejected), 0) from ingested_files"
+        ).fetchone()
+    except Exception:  # a database of another layout: the plain advice
+        files = quarantined = rejected = 0
+    finally:
+        con.close()
+    if not files:
+        return "run `evpipe ingest` first"
+    return (
+        f"`evpipe ingest` read {files} file(s): {quarantined} quarantined, {rejected} trip(s) rejected; "
+        "`evpipe sql --db ... \"select * from quarantine\"` says why"
+    )
+
+
 def stale_fit_reason(con) -> str | None:
     """Why the stored fit no longer describes the stored trips, or None when it does.
 
@@ -297,7 +316,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
         started = dt.datetime.now(dt.UTC)
         out = FitSummary(fit_id, trips.height, int(trips["has_battery_data"].sum()), samples.height)
         if trips.height == 0:
-            raise ValueError(f"{db_path}: no trips to fit (run `evpipe ingest` first)")
+            raise ValueError(f"{db_path}: no trips to fit ({_why_no_trips(db_path)})")
         require_samples(db_path, trips)
         calibration = vehicle_speed_scales(trips)
         samples = apply_speed_factors(samples, trip_speed_factors(trips, calibration))

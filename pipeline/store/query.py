@@ -67,6 +67,8 @@ def check_read_only(query: str) -> str:
         statements = duckdb.extract_statements(query)
     except duckdb.Error as exc:
         raise QueryRefused(f"cannot parse the query: {_one_line(str(exc))}") from None
+    if not statements:
+        raise QueryRefused("no statement to run (only comments or blanks)")
     if len(statements) != 1:
         raise QueryRefused(f"one statement at a time, got {len(statements)}")
     st = statements[0]

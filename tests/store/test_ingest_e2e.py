@@ -444,3 +444,16 @@ def test_a_replaced_trip_loses_the_model_rows_of_its_old_content(tmp_path):
     assert q(db, "select count(*) from trip_model_stats where trip_id = 't0'") == [(0,)]
     fit(db)
     assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == before
+
+
+def test_fit_on_a_database_whose_files_were_all_quarantined_says_so(tmp_path):
+    """It said "no trips to fit (run `evpipe ingest` first)" after an ingest had run."""
+    from pipeline.models.fit import fit
+
+    src = tmp_path / "logs"
+    src.mkdir()
+    (src / "x.csv").write_text("a,b\n1,2\n")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    with pytest.raises(ValueError, match=r"no trips to fit \(`evpipe ingest` read 1 file\(s\): 1 quarantined, 0 trip\(s\) rejected; .*quarantine"):
+        fit(db)

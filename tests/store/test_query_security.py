@@ -136,6 +136,8 @@ def test_refusal_messages_say_why(db, tmp_path):
         run_query(db, "select * from read_csv('/etc/passwd')")
     with pytest.raises(QueryRefused, match="one statement at a time, got 2"):
         run_query(db, "select 1; select 2")
+    with pytest.raises(QueryRefused, match=r"no statement to run \(only comments or blanks\)"):  # was "got 0"
+        run_query(db, "-- the query I meant to write\n")
     with pytest.raises(QueryRefused, match="EXPLAIN is allowed only for a SELECT"):
         check_read_only("explain analyze copy (select 1) to 'x.csv'")
 
