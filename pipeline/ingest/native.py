@@ -23,7 +23,12 @@ from urllib.parse import quote
 import numpy as np
 import polars as pl
 
-from pipeline.schema import CATEGORICAL_LEVELS, CONTRACT_SAMPLE_COLUMNS, REQUIRED_SAMPLE_COLUMNS
+from pipeline.schema import (
+    CATEGORICAL_LEVELS,
+    CONTRACT_SAMPLE_COLUMNS,
+    DERIVED_SAMPLE_COLUMNS,
+    REQUIRED_SAMPLE_COLUMNS,
+)
 
 log = logging.getLogger(__name__)
 
@@ -346,6 +351,24 @@ def _normalise_names(raw: pl.DataFrame, path: Path) -> pl.DataFrame:
     return raw.rename({c: n for c, n in zip(raw.columns, cleaned, strict=True) if n != c and count[n] == 1 and n not in raw.columns})
 
 
+RESERVED_COLUMNS = frozenset(DERIVED_SAMPLE_COLUMNS) | {"month"}
+"""Names evpipe gives columns of its own: what the cleaning and derivation add, and the samples'
+Hive partition ``month``. A log's extra column of such a name was overwritten by the derived
+value without a word (``grade_pct``, ``distance_m``), or written beside the partition's ``month``."""
+
+
+def _rename_reserved(raw: pl.DataFrame) -> tuple[pl.DataFrame, dict[str, str]]:
+    """Extra columns named like evpipe's own renamed ``<name>_logged``; returns (frame, old -> new)."""
+    renamed = {}
+    for c in raw.columns:
+        if c in RESERVED_COLUMNS and c not in CONTRACT_SAMPLE_COLUMNS:
+            new, k = f"{c}_logged", 2
+            while new in raw.columns or new in renamed.values():
+                new, k = f"{c}_logged_{k}", k + 1
+            renamed[c] = new
+    return (raw.rename(renamed), renamed) if renamed else (raw, renamed)
+
+
 _TEXT_DTYPES = (pl.String, pl.Null, pl.Categorical, pl.Enum)
 _TMP = "\x00evpipe:"
 """Prefix of the working columns of ``to_contract``: no column a file names can clash with them."""
@@ -461,6 +484,7 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     only a few thousand rows and the per-call overhead dominated.
     """
     raw = _normalise_names(raw, path)
+    raw, renamed = _rename_reserved(raw)
     missing = [c for c in REQUIRED_SAMPLE_COLUMNS if c not in raw.columns]
     if missing:
         reason = "missing " + ", ".join(missing)
@@ -478,6 +502,11 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
     _check_column_types(raw, path)
 
     rejects = RowRejects()
+    if renamed:
+        rejects.notes.append(
+            f"extra_column_renamed: {', '.join(renamed)} {'is' if len(renamed) == 1 else 'are'} evpipe's own (derived or partition) column names; "
+            f"the file's kept as {', '.join(renamed.values())}"
+        )
     ts, n_naive = _parse_timestamp(raw["timestamp"])
     outside = (ts < TIMESTAMP_MIN) | (ts >= TIMESTAMP_MAX)
     ts_out_of_range = (ts.is_not_null() & outside) if ts.null_count() else outside
