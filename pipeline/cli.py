@@ -182,7 +182,7 @@ def _cmd_fit(args) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"evpipe fit: {exc}", file=sys.stderr)
         return 1
-    print(f"fit {out.fit_id}: {out.n_trips} trips ({out.n_trips_battery} with battery data), {out.n_samples} samples, {args.folds}-fold by trip")
+    print(f"fit {out.fit_id}: {out.n_trips} trips ({out.n_trips_battery} with battery data), {out.n_samples} samples, " + (f"{out.n_folds}-fold by trip" if out.n_folds > 1 else "no folds: too few trips with battery data to hold one out"))
     for w in out.warnings:
         print(f"  note: {w}")
     if out.summary is not None and out.summary.height:
@@ -192,6 +192,9 @@ def _cmd_fit(args) -> int:
         fleet = fleet.with_columns(pl.col(pl.Float64).round(3))  # for reading; the table keeps every digit
         print("held-out accuracy (trips with battery data, each predicted by models that never saw it; power_rmse_w per sample, where `evpipe diagnose` gives it of 10 s means):")
         sys.stdout.write(format_result(fleet, "table"))
+    else:
+        why = "no trip has battery data to compare with" if out.n_trips_battery == 0 else f"{out.n_trips_battery} trip with battery data, none to hold out (two are needed)" if out.n_trips_battery == 1 else "no held-out prediction could be scored"
+        print(f"no held-out accuracy: {why}; model_summary is empty")
     return 0
 
 

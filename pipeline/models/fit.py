@@ -80,6 +80,7 @@ class FitSummary:
     n_samples: int = 0
     summary: pl.DataFrame | None = None
     warnings: list[str] = field(default_factory=list)
+    n_folds: int = 0  # the folds by trip used: --folds, or fewer with fewer battery trips (1: nothing held out)
 
 
 def fold_of_trips(keys: list[str], vehicles: list[str], folds: int, seed: int = 0) -> dict[str, int]:
@@ -378,6 +379,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     has_batt = dict(zip(trip_keys, trips["has_battery_data"].to_list(), strict=True))
     battery_trips = [k for k in trip_keys if has_batt[k]]
     k_folds = max(1, min(folds, len(battery_trips)))
+    out.n_folds = k_folds
     fold_of = fold_of_trips(battery_trips, [key_parts[k][0] for k in battery_trips], k_folds, seed)
     sample_fold = np.array([fold_of.get(k, -1) for k in trip_key_s]) if samples.height else np.zeros(0, int)
     sample_batt = sample_fold >= 0
