@@ -406,7 +406,8 @@ def ingest(
             summary.add(fr)
             held = {(t.vehicle_id, t.trip_id) for t in fr.trips} | {(q["vehicle_id"], q["trip_id"]) for q in fr.quarantine if q["trip_id"] is not None}
             seen |= held
-            if fr.status != "quarantined":  # a file that cannot be read says nothing of what it holds
+            # a file that cannot be read, or was cut short, says nothing of the trips it lacks
+            if fr.status != "quarantined" and "file_truncated" not in fr.message:
                 reread[fr.path] = held
             if fr.status == "quarantined":
                 log.warning("%s", f"{task.path}: quarantined: {fr.message}")

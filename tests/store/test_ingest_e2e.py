@@ -457,3 +457,21 @@ def test_fit_on_a_database_whose_files_were_all_quarantined_says_so(tmp_path):
     run.ingest(src, db)
     with pytest.raises(ValueError, match=r"no trips to fit \(`evpipe ingest` read 1 file\(s\): 1 quarantined, 0 trip\(s\) rejected; .*quarantine"):
         fit(db)
+
+
+def test_a_file_cut_short_keeps_the_trips_it_lost(tmp_path):
+    """A gzip log cut short on a copy no longer holds its second trip: that is damage, not an edit,
+    and the trip stored from the whole file stays (only an intact file read again removes trips)."""
+    import gzip
+
+    src = tmp_path / "logs"
+    src.mkdir()
+    whole = pl.concat([make_trip(300, vehicle_id="v0", trip_id="t1", seed=1), make_trip(300, vehicle_id="v0", trip_id="t2", seed=2)])
+    data = gzip.compress(to_csv_frame(whole).write_csv().encode())
+    (src / "two.csv.gz").write_bytes(data)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db)
+    (src / "two.csv.gz").write_bytes(data[: len(data) // 3])
+    s = run.ingest(src, db)
+    assert not any("trip_gone_from_file" in m for m in s.messages), s.messages
+    assert q(db, "select trip_id from trips order by 1") == [("t1",), ("t2",)]
