@@ -36,9 +36,9 @@ browser:
 demo: setup bytecode
 	$(VENV)/bin/evpipe demo
 
-# two pytest-xdist workers (TEST_WORKERS=0: one process): most tests are single-threaded
-# Python, and one process left the second core idle (15 min against 11 min on 2 cores);
-# tests/conftest.py says which tests stay on one worker
+# pytest-xdist, a worker per core up to four (TEST_WORKERS=0: one process): most tests are
+# single-threaded Python, and one process left the second of 2 cores idle (15:12 against
+# 10:51); tests/conftest.py says which tests stay on one worker
 TEST_WORKERS ?= auto
 test: setup bytecode browser
 	$(VENV)/bin/ruff check pipeline dashboards tests benchmarks
