@@ -510,7 +510,11 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         # said, not left for a reader to find: physics_residual equal to baseline looks like a bug
         where = [f"{folds_without_correction} of {k_folds} folds"] if folds_without_correction else []
         where += ["the final fit (trips without battery data)"] if model is None else []
+        few = len(battery_trips) < 3
         out.warnings.append(
+            f"physics_residual: no learned correction with {len(battery_trips)} trip(s) with battery data (three are needed: two to learn from, one to check it on); "
+            "physics_residual is its physics part alone, which is the baseline unless auxiliary power or motor torque is logged"
+            if few else
             f"physics_residual: the learned correction did not improve held-out trips' energy (by {100 * res.MIN_GAIN:.0f} % of its squared error) "
             f"without raising their power error in {' and '.join(where)}; there physics_residual is its physics part alone, which is the baseline "
             "unless auxiliary power or motor torque is logged"
