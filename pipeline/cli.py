@@ -201,7 +201,7 @@ def _cmd_fit(args) -> int:
 def _cmd_diagnose(args) -> int:
     import json as _json
 
-    from pipeline.diagnose.report import markdown_summary, report_dict, store_report
+    from pipeline.diagnose.report import DiagnosisStale, markdown_summary, report_dict, store_report
     from pipeline.diagnose.run import diagnose
     from pipeline.store.db import DatabaseLocked
 
@@ -221,10 +221,19 @@ def _cmd_diagnose(args) -> int:
             print(f"evpipe diagnose: {flag} {out}: not a file this user can write", file=sys.stderr)
             return 2
     try:
-        d = diagnose(db, dataset=args.dataset, lock_timeout_s=args.lock_timeout)
-        report = report_dict(d)
-        summary = markdown_summary(d)
-        store_report(db, d, report, summary, lock_timeout_s=args.lock_timeout)
+        for attempt in (1, 2):
+            d = diagnose(db, dataset=args.dataset, lock_timeout_s=args.lock_timeout)
+            report = report_dict(d)
+            summary = markdown_summary(d)
+            try:
+                store_report(db, d, report, summary, lock_timeout_s=args.lock_timeout)
+                break
+            except DiagnosisStale as exc:
+                # an ingest or a fit published while the diagnosis ran: diagnose what is there now, once
+                if attempt == 2:
+                    print(f"evpipe diagnose: {exc} twice; try again when the ingestion is quiet", file=sys.stderr)
+                    return 75
+                print(f"evpipe diagnose: {exc}; diagnosing again", file=sys.stderr)
     except DatabaseLocked as exc:
         print(f"evpipe diagnose: {exc}", file=sys.stderr)
         return 75
@@ -331,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file written by `evpipe ingest` (default {DEFAULT_DB})")
     s.add_argument("--json", default=None, metavar="OUT", help="write the report as JSON (diagnosis_report.md)")
     s.add_argument("--markdown", default=None, metavar="OUT", help="write the Markdown summary")
-    s.add_argument("--dataset", default=None, help="name of the data set in the report (default: the database path)")
+    s.add_argument("--dataset", default=None, help="name of the data set in the report (default: the folders the stored trips were ingested from, or the database path)")
     s.add_argument("--lock-timeout", type=float, default=0.0, metavar="SECONDS", help="wait this long for another writer before giving up (default 0: exit 75 at once)")
     s.set_defaults(func=_cmd_diagnose)
 

@@ -173,6 +173,15 @@ def status_block(run: dict, n_findings: int):
                 style={"color": "#b71c1c"},
             ),
         )
+    elif run.get("fits_after"):
+        children.insert(
+            0,
+            html.P(
+                "Out of date: `evpipe fit` ran after this diagnosis, so its per-trip 'diagnosed' predictions were cleared; run `evpipe diagnose` again.",
+                className="diagnosis-stale",
+                style={"color": "#b71c1c"},
+            ),
+        )
     if n_findings == 0:
         # the Markdown summary lists near misses ("No finding is established"): the page must not
         # say that nothing beat its null when something did

@@ -170,6 +170,10 @@ def markdown_summary(d) -> str:
     return "\n".join(lines) + "\n"
 
 
+class DiagnosisStale(RuntimeError):
+    """The database changed while the diagnosis ran (trips ingested, or a new fit): nothing was stored."""
+
+
 def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: float = 0.0) -> None:
     """Replace the diagnosis tables with ``d``; its per-sample power goes to Parquet beside the database.
 
@@ -192,8 +196,16 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
     ]
     run_folder = diagnosed_dir(db_path) / f"run_{diagnosed_at:%Y%m%dT%H%M%S%fZ}"
     with store.writer_lock(db_path, lock_timeout_s), store.publish(db_path) as con:
+        # The diagnosis reads without the lock (an ingest every 15 minutes must not wait for it):
+        # what it read must still be what the database holds, or its rows would come back over
+        # a trip replaced meanwhile (a trial's race: a 'diagnosed' row of the old content)
+        from pipeline.models.fit import stale_fit_reason
+
+        fit_id = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0]
+        changed = stale_fit_reason(con)
+        if d.fit_id is not None and (fit_id != d.fit_id or changed):
+            raise DiagnosisStale(f"{db_path} changed while diagnosing ({changed or f'fit {fit_id} replaced fit {d.fit_id}'}); nothing stored")
         if d.sample_power is not None:
-            fit_id = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0]
             _write_sample_power(run_folder, d.sample_power, fit_id, diagnosed_at)
         con.execute("delete from diagnosis_findings")
         con.execute("delete from diagnosis_locations")

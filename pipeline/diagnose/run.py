@@ -141,6 +141,9 @@ class Diagnosis:
     # default where the data could not identify one): vehicle -> "name value (source)", for the
     # Markdown, so a reader sees which baselines rest on the data rather than on the table.
     parameter_sources: dict[str, list[str]] = field(default_factory=dict)
+    # The stored fit the diagnosis compared with (its baseline): the report is stored only while
+    # that fit still describes the stored trips (``report.store_report``).
+    fit_id: int | None = None
 
 
 def _load(db_path: Path):
@@ -166,9 +169,10 @@ def _load(db_path: Path):
         # the report's dataset (diagnosis_report.md: "path or name of what was ingested"): the folders the
         # stored trips came from, the database's path when it records none
         roots = [r for (r,) in con.execute("select distinct root from ingestion_runs where trips_new + trips_replaced > 0 order by root").fetchall()] if _has_table(con, "ingestion_runs") else []
+        fit_id = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0] if _has_table(con, "fit_runs") else None
     finally:
         con.close()
-    return samples, trips, params, "; ".join(roots) or str(db_path)
+    return samples, trips, params, "; ".join(roots) or str(db_path), fit_id
 
 
 def _has_table(con, name: str) -> bool:
@@ -218,7 +222,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         # the diagnosis compares with the stored baseline: it must describe these trips
         log.warning("%s: %s; running `evpipe fit` first", db_path, stale)
         fit(db_path, lock_timeout_s=lock_timeout_s)
-    samples, trips, params, ingested_from = _load(db_path)
+    samples, trips, params, ingested_from, fit_id = _load(db_path)
     if not trips["has_battery_data"].any():
         raise ValueError(f"{db_path}: no trip has battery voltage and current, so there is no measured power to compare the physics with; nothing to diagnose")
     vp = _vehicle_params(params)
@@ -1114,7 +1118,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         findings.append(
             Finding(
                 effect=term.effect, rank=rank, explanation=explanation, parameters=_round(params_), intervals=intervals,
-                share_pct=round(share, 1), where=_where(term, th), trips=top, before=before_m, after=after_m,
+                share_pct=round(share, 1), where=_where(term, th, params_), trips=top, before=before_m, after=after_m,
                 null_gain_pct=round(gain_null, 2), gain_pct=round(gain, 2), p_value=float(f"{pval:.3g}"), alternatives=alternatives,
                 by_vehicle=by_vehicle,
             )
@@ -1196,7 +1200,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     return Diagnosis(
         dataset=dataset or ingested_from, n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
-        near_misses=near_misses, parameter_sources=_parameter_sources(params),
+        near_misses=near_misses, parameter_sources=_parameter_sources(params), fit_id=fit_id,
     )
 
 
@@ -1923,7 +1927,16 @@ def _round(d: dict) -> dict:
     return out
 
 
-def _where(term, th) -> str:
+def _aux_where(th, params: dict) -> str:
+    """Where a cabin load sits; an onset the data could not estimate (null in the parameters) is not named."""
+    if not isinstance(th, tuple):
+        return "all samples, standing included"
+    parts = [f"below {th[0]} degC" if params.get("heating_below_c") is not None else "", f"above {th[1]} degC" if params.get("cooling_above_c") is not None else ""]
+    parts = [p for p in parts if p]
+    return f"all samples, more {' and '.join(parts)}, standing included" if parts else "all samples, standing included"
+
+
+def _where(term, th, params: dict | None = None) -> str:
     if isinstance(th, ByVehicle):
         return {
             "regen_low_speed_cutoff": f"braking samples below each vehicle's cutoff speed ({th} km/h)",
@@ -1933,7 +1946,7 @@ def _where(term, th) -> str:
         "regen_low_speed_cutoff": f"braking samples with speed < {th} km/h",
         "regen_soc_limit": f"braking samples with SOC > {th} %",
         "regen_power_limit": f"braking samples asking more than {th} kW of regeneration",
-        "auxiliary_load": f"all samples, more below {th[0]} degC and above {th[1]} degC, standing included" if isinstance(th, tuple) else "all samples, standing included",
+        "auxiliary_load": _aux_where(th, params if params is not None else {"heating_below_c": 0.0, "cooling_above_c": 0.0}),
         "air_density": "aerodynamic drag at speed, scaled across trips by temperature",
         "rolling_temperature": "rolling resistance away from 20 degC (mostly in the cold)",
         "rolling_speed": "rolling resistance at high speed",

@@ -535,7 +535,11 @@ TERMS: tuple[Term, ...] = (
         # a prevailing wind belongs to the region and season, not the vehicle, and a vehicle's few
         # trips give a noisy mean of it
         unseen_trip_mean="fleet",
-        explanation=lambda p: "wind not in the log changes the aerodynamic drag per trip, with a sign that follows the heading against the wind",
+        explanation=lambda p: (
+            "wind not in the log changes the aerodynamic drag per trip, with a sign that follows the heading against the wind; "
+            "the per-trip headwinds come without intervals: a trip's headwind also takes the road-load error the whole trip shares, "
+            "which no within-trip variance sees (intervals built that way held the true wind on only 76-82 % of trips)"
+        ),
     ),
 )
 

@@ -331,6 +331,10 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
         pred_folder = predictions_dir(db_path) / f"fit_{fit_id}"
         _write_predictions(pred_folder, tables.pop("sample_predictions"))
         with store.publish(db_path) as wcon:
+            diagnosed = wcon.execute("select max(diagnosed_at) from diagnosis_runs").fetchone()[0] if wcon.execute("select count(*) from duckdb_tables() where table_name = 'diagnosis_runs'").fetchone()[0] else None
+            if diagnosed is not None:
+                # its 'diagnosed' rows go with the fit's (one delete below); the report stays, marked out of date
+                out.warnings.append(f"the stored diagnosis ({diagnosed:%Y-%m-%d %H:%M} UTC) compared with the fit this one replaces: its 'diagnosed' predictions are cleared; run `evpipe diagnose` again")
             for name in ("vehicle_parameters", "trip_predictions", "trip_model_stats", "model_summary", "regression_coefficients", "battery_fits", "speed_calibration"):
                 wcon.execute(f"delete from {name}")
                 frame = tables[name]

@@ -60,6 +60,16 @@ def _fsync_path(path: Path, directory: bool = False) -> None:
         os.close(fd)
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
+
+
 @contextlib.contextmanager
 def writer_lock(db_path: Path, timeout_s: float = 0.0) -> Iterator[None]:
     """Exclusive advisory lock for writers of ``db_path``; raises DatabaseLocked after ``timeout_s``."""
@@ -78,10 +88,13 @@ def writer_lock(db_path: Path, timeout_s: float = 0.0) -> Iterator[None]:
                 if time.monotonic() >= deadline:
                     fh.seek(0)
                     holder = fh.read().strip() or "unknown"
-                    raise DatabaseLocked(
-                        f"{db_path}: another evpipe writer holds the lock ({path}, pid {holder}); "
-                        "it is still running - try again later or pass --lock-timeout SECONDS to wait"
-                    ) from None
+                    # the file names the last evpipe writer; a lock held by something else leaves an ended pid there
+                    who = (
+                        f"another evpipe writer holds the lock ({path}, pid {holder})"
+                        if holder.isdigit() and _alive(int(holder))
+                        else f"another process holds the lock ({path}; not an evpipe writer: the last one, pid {holder}, has ended)"
+                    )
+                    raise DatabaseLocked(f"{db_path}: {who}; it is still running - try again later or pass --lock-timeout SECONDS to wait") from None
                 time.sleep(0.2)
         fh.seek(0)
         fh.truncate()

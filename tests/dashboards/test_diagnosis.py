@@ -114,6 +114,8 @@ def test_status_says_when_the_diagnosis_is_out_of_date(analysed_db):
     run = run_query(analysed_db, "select * from diagnosis_runs order by diagnosed_at desc limit 1").to_dicts()[0]
     stale = status_block({**run, "trips_now": run["n_trips"] + 4, "trips_ingested_after": 4}, 1)
     assert "Out of date: the database now holds" in json.dumps(stale, default=str)
+    refit = status_block({**run, "fits_after": 1}, 1)  # the page's query counts fits after the run (0 here)
+    assert "Out of date: `evpipe fit` ran after this diagnosis" in json.dumps(refit, default=str)
     # no finding, but near misses in the summary: the page must not say nothing beat its null
     near = json.dumps(status_block({**run, "summary_md": "**No finding is established**: ..."}, 0), default=str)
     assert "closest candidates" in near and "No catalogue effect improved" not in near

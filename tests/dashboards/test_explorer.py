@@ -260,6 +260,7 @@ def test_a_new_diagnosis_replaces_the_old_files_and_a_refit_hides_them(analysed_
     stand_in = SimpleNamespace(
         dataset="stand-in", n_trips=len(trip_rows), findings=[], locations=pl.DataFrame(), trip_rows=trip_rows,
         sample_power=before.with_columns(pl.col("power_diagnosed_w") + 1000.0),
+        fit_id=_ref(db, "select max(fit_id) from fit_runs where finished_at is not null").item(),  # the fit it compared with
     )
     store_report(db, stand_in, {}, "")
     runs = list((db.with_name(db.stem + ".predictions") / "diagnosed").iterdir())

@@ -98,3 +98,41 @@ def test_a_changed_vehicle_table_makes_the_fit_stale(fleet, tmp_path):
     assert run_query(db, "select count(*) from fit_runs").item() == 2
     used = run_query(db, "select value from vehicle_parameters where vehicle_id = 'EV02' and parameter = 'mass_kg' and fit_id = 2").item()
     assert used == pytest.approx(old - 400.0)
+
+
+def test_a_trip_replaced_while_the_diagnosis_runs_is_not_overwritten_with_its_old_rows(fleet, tmp_path):
+    """The diagnosis reads without the lock; a trial's ingest replaced a trip while it ran, and the
+    report it stored afterwards brought back a 'diagnosed' row of the old content (and no
+    baseline row). The store now refuses a diagnosis whose fit no longer describes the trips,
+    and `evpipe diagnose` diagnoses again once."""
+    from pipeline.diagnose.report import DiagnosisStale, markdown_summary, report_dict, store_report
+
+    _, sim = fleet
+    src = tmp_path / "inbox"
+    shutil.copytree(sim.out_dir, src)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    d = diagnose(db)  # fits first
+    # a trip with battery data (the fleet also logs some without)
+    f, frame = next((p, fr) for p in sorted((src / "EV01").rglob("*.csv*")) if (fr := native.read_file(p)[0])["battery_current_a"].null_count() == 0)
+    frame.with_columns(pl.col("battery_current_a") * 1.3).write_parquet(f.with_name(f.name.split(".")[0] + ".parquet"))
+    f.unlink()
+    assert run.ingest(src, db, progress=False).trips_replaced == 1  # meanwhile
+    with pytest.raises(DiagnosisStale, match="changed while diagnosing .*ingested after the last fit"):
+        store_report(db, d, report_dict(d), markdown_summary(d))
+    assert run_query(db, "select count(*) from trip_predictions where model = 'diagnosed'").item() == 0
+    assert run_query(db, "select count(*) from diagnosis_runs").item() == 0
+    # a new fit in between is refused too
+    fit(db)
+    with pytest.raises(DiagnosisStale, match="fit 2 replaced fit 1"):
+        store_report(db, d, report_dict(d), markdown_summary(d))
+    r = subprocess.run([sys.executable, "-m", "pipeline.cli", "diagnose", "--db", str(db)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert run_query(db, "select count(*) from trip_predictions where model = 'diagnosed'").item() == run_query(db, "select count(*) from trips").item()
+    # a plain re-fit afterwards clears the 'diagnosed' rows: it says so, and the page's query knows
+    assert any("the stored diagnosis" in w and "run `evpipe diagnose` again" in w for w in fit(db).warnings)
+    assert run_query(db, "select count(*) from trip_predictions where model = 'diagnosed'").item() == 0
+    from pipeline.store.paths import sql_files
+
+    page_sql = next(f for f in sql_files("dashboard") if f.stem == "diagnosis_run").read_text()
+    assert run_query(db, page_sql)["fits_after"].item() == 1

@@ -475,3 +475,21 @@ def test_a_file_cut_short_keeps_the_trips_it_lost(tmp_path):
     s = run.ingest(src, db)
     assert not any("trip_gone_from_file" in m for m in s.messages), s.messages
     assert q(db, "select trip_id from trips order by 1") == [("t1",), ("t2",)]
+
+
+def test_a_lock_held_by_something_else_does_not_name_an_ended_pid_as_running(tmp_path):
+    """`flock fleet.duckdb.lock sleep 25` beside evpipe: the message named the pid the file still
+    held from the last evpipe writer, long ended, as "still running"."""
+    import fcntl
+
+    from pipeline.store.db import lock_path
+
+    db = tmp_path / "fleet.duckdb"
+    lock = lock_path(db)
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    lock.write_text("999999999")  # beyond any pid: the last writer has ended
+    with open(lock) as other:
+        fcntl.flock(other.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(DatabaseLocked, match=r"another process holds the lock .*not an evpipe writer: the last one, pid 999999999, has ended"):
+            with writer_lock(db):
+                pass
