@@ -65,10 +65,13 @@ NO_POSITION_RULES = ("gps_dropout_long", "gps_invalid")
 
 MAX_SHADED_SPANS = 40
 
+# The model curves are the final fits on every battery trip (sample_predictions); the trip's
+# energies in the models table are held out where it says so, so the two can differ for a
+# vehicle whose parameters were identified from its trips: the legend says which is which.
 POWER_TRACES = (
     ("battery_power_kw", "measured", "#222222", True),
-    ("baseline_power_kw", "baseline model", "#1f77b4", True),
-    ("physics_residual_power_kw", "physics + residual model", "#9467bd", "legendonly"),
+    ("baseline_power_kw", "baseline model (fit on every trip)", "#1f77b4", True),
+    ("physics_residual_power_kw", "physics + residual model (fit on every trip)", "#9467bd", "legendonly"),
     ("diagnosed_power_kw", "diagnosed (baseline + findings)", "#d62728", True),
 )
 
