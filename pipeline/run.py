@@ -365,7 +365,9 @@ def ingest(
             stat = path.stat()
             prev = state.files.get(str(path))
             still_quarantined = str(path) in state.quarantined_files
-            if (still_quarantined and retry_quarantined) or str(path) in state.removed_files:  # a removed file back: read afresh
+            # quarantined by another reader (ingest's own hint: "pass --source bmw-i3-tum"): this one may read it
+            other_reader = still_quarantined and state.read_with.get(str(path), source) != source
+            if (still_quarantined and (retry_quarantined or other_reader)) or str(path) in state.removed_files:  # a removed file back: read afresh
                 tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, file_digest(path)))
                 continue
             if prev and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns:

@@ -307,7 +307,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         m = (veh == vid).astype(float)
         cols, lo, hi = [], [], []
         for pname, col, bounds in (
-            ("auxiliary_power_w", m, (-3000.0, 3000.0)),
+            # the constant may fall by no more than it is: no auxiliary draw is negative (the
+            # Peugeot set's identified 0 W was re-fitted to -324 W beside a heater candidate)
+            ("auxiliary_power_w", m, (-max(float(vp[vid].auxiliary_power_w), 0.0), 3000.0)),
             ("rolling_coefficient", st.drivetrain(st.rolling_w) * m, (-0.5, 1.0)),
             ("drag_area_m2", st.drivetrain(st.aero_w) * m, (-0.5, 1.0)),
             ("drivetrain_efficiency", np.where(st.traction, st.wheel_w / st.eta_drive, 0.0) * m, (-0.3, 0.5)),

@@ -22,6 +22,7 @@ class StoreState:
     samples_files: set[str]
     quarantined_files: set[str] = field(default_factory=set)  # files whose last ingestion quarantined them
     removed_files: set[str] = field(default_factory=set)  # files gone from their folder at an earlier run
+    read_with: dict[str, str] = field(default_factory=dict)  # file -> the --source of the run that last read it
 
 
 def load_state(db_path: Path) -> StoreState:
@@ -30,14 +31,18 @@ def load_state(db_path: Path) -> StoreState:
     con = store.connect_readonly(db_path)
     try:
         run = con.execute("select coalesce(max(run_id), 0) + 1 from ingestion_runs").fetchall()[0][0]
-        file_rows = con.execute("select source_file, size_bytes, mtime_ns, file_digest, status from source_files").fetchall()
+        file_rows = con.execute(
+            "select f.source_file, f.size_bytes, f.mtime_ns, f.file_digest, f.status, r.source "
+            "from source_files f left join ingestion_runs r on r.run_id = f.last_run_id"
+        ).fetchall()
         rows = con.execute("select vehicle_id, trip_id, content_hash, samples_file from trips").fetchall()
     finally:
         con.close()
-    files = {p: (s, m, d) for p, s, m, d, _ in file_rows}
-    quarantined = {p for p, *_, status in file_rows if status == "quarantined"}
-    removed = {p for p, *_, status in file_rows if status == "removed"}
-    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined, removed)
+    files = {p: (s, m, d) for p, s, m, d, _, _ in file_rows}
+    quarantined = {p for p, *_, status, _ in file_rows if status == "quarantined"}
+    removed = {p for p, *_, status, _ in file_rows if status == "removed"}
+    read_with = {p: src for p, *_, src in file_rows if src is not None}
+    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined, removed, read_with)
 
 
 def remove_orphan_samples(db_path: Path, state: StoreState) -> int:

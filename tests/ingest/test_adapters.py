@@ -524,3 +524,20 @@ def test_the_wrong_source_is_named_and_a_folder_nothing_reads_fails(tmp_path):
     (empty / ".DS_Store").write_bytes(b"\0")  # a hidden file are no unread logs
     nothing_yet = ingest(str(empty))
     assert nothing_yet.returncode == 0 and "warning: no trip-log file found" in nothing_yet.stderr  # an empty inbox is no error
+
+
+def test_following_the_source_hint_on_the_same_database_reads_the_quarantined_files(tmp_path):
+    """A trial forgot --source, got the hint "pass --source bmw-i3-tum", ran that on the same
+    database: "7 unchanged, 0 ingested ... still 7 files quarantined" (only --retry-quarantined
+    helped). A file quarantined by another reader is read again by this one; by the same reader
+    it stays quarantined until it changes."""
+    from pipeline import run
+
+    db = tmp_path / "bmw.duckdb"
+    first = run.ingest(folder("bmw-i3-tum"), db, progress=False)
+    assert first.files_quarantined == first.files_seen > 0
+    again = run.ingest(folder("bmw-i3-tum"), db, progress=False)  # the same reader: nothing new to say
+    assert (again.files_ingested, again.files_still_quarantined) == (0, first.files_seen)
+    right = run.ingest(folder("bmw-i3-tum"), db, source="bmw-i3-tum", progress=False)
+    assert right.files_quarantined == 0 and right.trips_new == 7, right
+    assert run.ingest(folder("bmw-i3-tum"), db, source="bmw-i3-tum", progress=False).files_unchanged == right.files_seen
