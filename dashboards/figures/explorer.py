@@ -354,6 +354,10 @@ def time_series(samples: pl.DataFrame, events: pl.DataFrame, trip_key: str, has_
     for row, name in legend_of_row.items():
         top = layout[f"yaxis{'' if row == 1 else row}"]["domain"][1]
         layout[name] = {"x": 1.01, "xanchor": "left", "y": top, "yanchor": "top", "font": {"size": 11}}
+    # Plotly draws no subplot for a row without a trace, and its note (placed in the row's axis
+    # domain) fell onto the speed panel: an empty trace keeps every panel drawn
+    filled = {row for row, _ in traces}
+    traces += [(row, {"type": "scatter", "x": [], "y": [], "mode": "lines", "hoverinfo": "skip", "showlegend": False}) for row in range(1, len(ROW_TITLES) + 1) if row not in filled]
     data = []
     for row, tr in traces:
         tr = {**tr, "xaxis": refs[row - 1][0], "yaxis": refs[row - 1][1]}

@@ -92,8 +92,12 @@ def _message(text: str, kind: str):
 
 def _cell(v):
     """A JSON-safe table cell: non-finite floats become empty, times ISO text, anything nested its text."""
-    if v is None or isinstance(v, (bool, int, str)):
+    if v is None or isinstance(v, (bool, str)):
         return v
+    if isinstance(v, int):
+        # the browser reads JSON numbers as doubles: beyond 2^53 an integer (a file's mtime_ns)
+        # would show rounded, so it travels as its digits
+        return v if abs(v) <= 2**53 else str(v)
     if isinstance(v, float):
         return v if math.isfinite(v) else None
     if isinstance(v, (dt.datetime, dt.date, dt.time)):

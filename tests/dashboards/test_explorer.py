@@ -364,3 +364,16 @@ def test_speed_scale_text_for_each_case():
     assert "models use the vehicle's GPS scale (x 0.9850" in speed_scale_text({**base, "speed_scale": 1.0})
     assert "flagged, kept" in speed_scale_text({**base, "speed_scale": 1.0, "gps_chord_m": 1609.0})
     assert speed_scale_text({**base, "speed_scale": 1.0, "vehicle_speed_status": None, "vehicle_speed_scale": None, "model_speed_factor": 1.0}) == "as logged"
+
+
+def test_a_panel_without_data_is_drawn_with_its_note_in_it(analysed_db):
+    """A trip without SOC: Plotly drew no SOC panel (no trace on it), and its note, placed in
+    that panel's axis domain, sat on the speed panel. Every panel now has a trace."""
+    from pipeline.store.query import run_query
+
+    key = "/".join(run_query(analysed_db, "select vehicle_id, trip_id from trips where has_battery_data order by 1, 2 limit 1").row(0))
+    data = queries.trip_data(analysed_db, key)
+    fig = figures.time_series(data.samples.with_columns(soc_pct=pl.lit(None, pl.Float64)), data.events, data.trip_key, True)
+    assert {t.yaxis for t in fig.data} >= {"y", "y2", "y3", "y4", "y5", "y6"}
+    (note,) = [a for a in fig.layout.annotations if a.text == "no state of charge logged on this trip"]
+    assert (note.xref, note.yref) == ("x4 domain", "y4 domain")

@@ -66,6 +66,13 @@ def test_row_limit_truncates_with_a_notice(analysed_db):
     assert len(data_small) == 10 and "row limit" not in msg_small.children
 
 
+def test_integers_beyond_2_to_the_53_reach_the_table_exactly(analysed_db):
+    """`select mtime_ns from source_files` showed 1797299921492676900 for ...782: the browser
+    reads a JSON number as a double."""
+    _, data, _ = sql_outputs(analysed_db, "select 9007199254740993::bigint as big, 42 as small")
+    assert data == [{"big": "9007199254740993", "small": 42}]
+
+
 def test_server_paths_do_not_reach_the_browser(analysed_db):
     _, data, _ = sql_outputs(analysed_db, "select path from duckdb_databases() where path is not null")
     assert data and all(str(analysed_db.parent) not in (r["path"] or "") for r in data)
