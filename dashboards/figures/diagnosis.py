@@ -72,7 +72,10 @@ def location_bars(locations: pl.DataFrame, dimension: str, highlight_bins: froze
     line = [3 if b in highlight_bins else 0 for b in bins]
     custom = list(zip(locs["share_before_pct"].to_list(), locs["share_after_pct"].to_list(), locs["n_samples"].to_list(), strict=True))
     fig = go.Figure()
-    for col, name, colour, share_i in (("residual_kwh_before", "before (baseline)", BEFORE_COLOUR, 0), ("residual_kwh_after", "after (diagnosed)", AFTER_COLOUR, 1)):
+    # "before" here is the baseline of the final fit on every trip, sample by sample (the residual
+    # the diagnosis locates); the per-trip charts compare held-out predictions: the legends say so,
+    # as a trip's bar and its point differ where the vehicle's parameters were identified
+    for col, name, colour, share_i in (("residual_kwh_before", "before (baseline, fit on every trip)", BEFORE_COLOUR, 0), ("residual_kwh_after", "after (diagnosed, held out)", AFTER_COLOUR, 1)):
         fig.add_bar(
             x=bins,
             y=locs[col].to_list(),
@@ -124,8 +127,8 @@ def trip_residuals(trips: pl.DataFrame, x_col: str, highlight_trips: frozenset[s
     hl = np.array([k in highlight_trips for k in keys])
     fig = go.Figure()
     for col, pred, name, colour, symbol in (
-        ("residual_kwh_before", "energy_kwh_baseline", "before (baseline)", BEFORE_COLOUR, "circle"),
-        ("residual_kwh_after", "energy_kwh_diagnosed", "after (diagnosed)", AFTER_COLOUR, "diamond"),
+        ("residual_kwh_before", "energy_kwh_baseline", "before (baseline, held out)", BEFORE_COLOUR, "circle"),
+        ("residual_kwh_after", "energy_kwh_diagnosed", "after (diagnosed, held out)", AFTER_COLOUR, "diamond"),
     ):
         if trips[col].null_count() == trips.height:
             continue
@@ -172,7 +175,7 @@ def residual_distribution(trips: pl.DataFrame, max_points: int = 3000) -> go.Fig
     if trips.height == 0:
         return empty_figure("No per-trip residuals to show.")
     fig = go.Figure()
-    for col, name, colour in (("residual_pct_before", "before (baseline)", BEFORE_COLOUR), ("residual_pct_after", "after (diagnosed)", AFTER_COLOUR)):
+    for col, name, colour in (("residual_pct_before", "before (baseline, held out)", BEFORE_COLOUR), ("residual_pct_after", "after (diagnosed, held out)", AFTER_COLOUR)):
         part = trips.select("trip_key", col).drop_nulls().filter(pl.col(col).is_finite())
         if part.height == 0:
             continue

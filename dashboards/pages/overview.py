@@ -123,12 +123,17 @@ def kpi_cards(k: dict):
     def fmt(x, spec):
         return "—" if x is None else format(x, spec)
 
+    # energy and consumption come from trips with battery data only: with some trips logged
+    # without it, 108 km and 8.5 kWh beside 13.6 kWh/100 km looked like an arithmetic error
+    n, n_batt = k["n_trips"], k.get("n_trips_battery")
+    partial = n_batt is not None and n_batt < n
+    of = f" ({n_batt} of {n} trips with battery data)" if partial else ""
     return [
         _kpi("trips", fmt(k["n_trips"], "d")),
         _kpi("vehicles", fmt(k["n_vehicles"], "d")),
         _kpi("distance [km]", fmt(k["distance_km"], ",.0f")),
-        _kpi("energy [kWh]", fmt(k["energy_kwh_measured"], ",.1f")),
-        _kpi("consumption [kWh/100 km]", fmt(k["kwh_per_100km"], ".1f")),
+        _kpi(f"energy [kWh]{of}", fmt(k["energy_kwh_measured"], ",.1f")),
+        _kpi(f"consumption [kWh/100 km]{' (over those trips)' if partial else ''}", fmt(k["kwh_per_100km"], ".1f")),
     ]
 
 

@@ -38,8 +38,15 @@ def database_ready(db_path: Path) -> bool:
 
 
 def filters(vehicle_id: str | None, start: str | None, end: str | None) -> list:
-    """The (vehicle, start date, end date) triple most page queries take as $1..$3; '' means all."""
-    return [vehicle_id or None, start or None, end or None]
+    """The (vehicle, start date, end date) triple most page queries take as $1..$3; '' means all.
+
+    A range typed end first (2026-05-01 -> 2026-03-01) is read as the range it spans (ISO dates
+    compare as text), not as one that holds no trip.
+    """
+    start, end = start or None, end or None
+    if start and end and str(start)[:10] > str(end)[:10]:
+        start, end = end, start
+    return [vehicle_id or None, start, end]
 
 
 @contextlib.contextmanager

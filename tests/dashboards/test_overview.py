@@ -159,3 +159,17 @@ def test_overview_in_a_real_browser(dash_duo, fleet_db):
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "overview.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]
     assert errors == []
+
+
+def test_a_date_range_typed_end_first_is_the_range_it_spans_and_kpis_say_which_trips_have_energy(analysed_db):
+    """A trial typed 2026-05-01 -> 2026-03-01 and got "No trips match"; and the cards showed
+    108 km, 8.5 kWh and 13.6 kWh/100 km with no word that energy counts battery trips only."""
+    import json
+
+    forward = overview_outputs(analysed_db, None, "2000-01-01", "2100-01-01")
+    backward = overview_outputs(analysed_db, None, "2100-01-01", "2000-01-01")
+    assert json.dumps(backward[0], default=str) == json.dumps(forward[0], default=str)
+    n, n_batt = run_query(analysed_db, "select count(*), count(energy_kwh_measured) from trips").row(0)
+    assert 0 < n_batt < n  # the fleet logs some trips without battery data
+    cards = json.dumps(forward[0], default=str)
+    assert f"energy [kWh] ({n_batt} of {n} trips with battery data)" in cards and "(over those trips)" in cards
