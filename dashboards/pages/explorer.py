@@ -100,6 +100,9 @@ def trip_selection(db_path, search: str | None, vehicle_id: str | None, triggere
             if linked not in {o["value"] for o in options}:
                 options.append(_unknown_option(linked))
             return linked_vehicle, options, linked
+        # a link to a vehicle the database does not hold: no vehicle picked (it showed the first
+        # vehicle's name beside the unknown trip), the trip kept only as an option
+        return None, [_unknown_option(linked)], linked
     if raw and not linked:  # ?trip=garbage: kept, so the page says it is not a trip key
         return vehicle_id, [_unknown_option(raw)], raw
     if not vehicle_id:

@@ -214,6 +214,7 @@ def test_url_and_vehicle_choose_the_trip(analysed_db, trip_keys):
     # a link to a trip that does not exist: kept, and the page explains
     vehicle, options, value = trip_selection(analysed_db, "?trip=NOPE/T1", first_vehicle, None)
     assert value == "NOPE/T1" and value in [o["value"] for o in options]  # a dropdown drops a value it has no option for
+    assert vehicle is None and len(options) == 1  # the unknown vehicle is not shown as the first one (a trial saw EV01 beside EV09/T001)
     assert "not in the database" in explorer_outputs(analysed_db, "NOPE/T1", "grade")[0]
     vehicle, options, value = trip_selection(analysed_db, f"?trip={first_vehicle}/NOPE", None, None)
     assert value == f"{first_vehicle}/NOPE" and value in [o["value"] for o in options]
