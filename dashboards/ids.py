@@ -43,6 +43,7 @@ STYLE_SAVING = "style-saving"
 
 # --- explorer ---
 EXPLORER_VEHICLE = "explorer-vehicle"
+EXPLORER_URL = "explorer-url"  # the page's own Location: the trip picked writes ?trip= (dashboards/pages/explorer.py)
 EXPLORER_TRIP = "explorer-trip"
 EXPLORER_COLOUR = "explorer-colour"
 EXPLORER_STATUS = "explorer-status"

@@ -8,7 +8,9 @@ a browser.
 
 from __future__ import annotations
 
-from dash import Input, Output, ctx, dash_table, dcc, html
+from urllib.parse import quote
+
+from dash import Input, Output, ctx, dash_table, dcc, html, no_update
 
 from dashboards import ids
 from dashboards.figures import explorer as figures
@@ -48,6 +50,7 @@ def layout(db_path):
                     html.Label("Vehicle", htmlFor=ids.EXPLORER_VEHICLE),
                     dcc.Dropdown(id=ids.EXPLORER_VEHICLE, options=options, value=first, clearable=False, style={"width": "300px"}),
                     html.Label("Trip", htmlFor=ids.EXPLORER_TRIP),
+                    dcc.Location(id=ids.EXPLORER_URL, refresh="callback-nav"),  # written when a trip is picked
                     dcc.Dropdown(id=ids.EXPLORER_TRIP, options=[], value=None, clearable=False, searchable=True, placeholder="type to search trips", style={"width": "380px"}),
                     html.Label("Route colour", htmlFor=ids.EXPLORER_COLOUR),
                     dcc.Dropdown(
@@ -112,6 +115,13 @@ def trip_selection(db_path, search: str | None, vehicle_id: str | None, triggere
     if linked:
         options.append(_unknown_option(linked))
     return vehicle_id, options, linked or (options[0]["value"] if options else None)
+
+
+def url_search(trip_key: str | None, search: str | None):
+    """``?trip=VEHICLE/TRIP`` for a trip picked on the page; ``no_update`` when the URL already says it (or no trip)."""
+    if not trip_key or queries.raw_trip_from_search(search) == trip_key:
+        return no_update
+    return "?trip=" + quote(trip_key, safe="/")
 
 
 def _unknown_option(key: str) -> dict:
@@ -226,11 +236,22 @@ def register_callbacks(app, db_path):
         Output(ids.EXPLORER_VEHICLE, "value"),
         Output(ids.EXPLORER_TRIP, "options"),
         Output(ids.EXPLORER_TRIP, "value"),
+        Output(ids.EXPLORER_URL, "search"),
         Input(ids.URL, "search"),
         Input(ids.EXPLORER_VEHICLE, "value"),
+        Input(ids.EXPLORER_TRIP, "value"),
     )
-    def _select(search, vehicle_id):
-        return trip_selection(db_path, search, vehicle_id, ctx.triggered_id)
+    def _select(search, vehicle_id, trip_key):
+        # one callback, so that the trip picked writes the URL (through the page's own Location:
+        # an output on the app's would fire this callback on pages without its inputs), and a
+        # reload, Back or a copied link then shows the trip on screen, not the one first linked
+        fired = {t["prop_id"].split(".")[0] for t in ctx.triggered if t.get("prop_id") not in (None, ".")}
+        # the page's first call lists both dropdowns (they are new in the layout): the URL decides
+        triggered = next(iter(fired)) if len(fired) == 1 else None
+        if triggered == ids.EXPLORER_TRIP:
+            return no_update, no_update, no_update, url_search(trip_key, search)
+        vehicle, options, value = trip_selection(db_path, search, vehicle_id, triggered)
+        return vehicle, options, value, (url_search(value, search) if triggered == ids.EXPLORER_VEHICLE else no_update)
 
     @app.callback(
         Output(ids.EXPLORER_STATUS, "children"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import re
 import shutil
+import time
 from pathlib import Path
 
 import duckdb
@@ -316,6 +317,14 @@ def test_explorer_in_a_real_browser(dash_duo, analysed_db, trip_keys):
     dash_duo.wait_for_text_to_equal(summary_trip, third, timeout=20)
     dash_duo.wait_for_contains_text("#explorer-series .gtitle", third, timeout=20)
     dash_duo.wait_for_contains_text("#explorer-map .gtitle", third, timeout=20)
+    # the URL follows the trip picked, so a reload (or a copied link) shows it, not the linked one
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and f"?trip={third}" not in dash_duo.driver.current_url:
+        time.sleep(0.2)
+    assert dash_duo.driver.current_url.endswith(f"/trips?trip={third}"), dash_duo.driver.current_url
+    dash_duo.driver.refresh()
+    dash_duo.wait_for_text_to_equal(summary_trip, third, timeout=20)
+    dash_duo.wait_for_contains_text("#explorer-series .gtitle", third, timeout=20)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     dash_duo.driver.set_window_size(1400, 2400)  # the whole page: tables, route and time series
     dash_duo.wait_for_element("#explorer-series .main-svg", timeout=20)
