@@ -101,7 +101,9 @@ def layout(db_path):
             html.P(id=ids.OVERVIEW_TABLE_NOTE, style={"color": "#555"}),
             dash_table.DataTable(
                 id=ids.OVERVIEW_TABLE,
-                columns=[{"id": c, "name": n} for c, n in TABLE_COLUMNS],
+                # the trip opens in the explorer (a link, as the diagnosis page's trips are)
+                columns=[{"id": c, "name": n, **({"presentation": "markdown"} if c == "trip_key" else {})} for c, n in TABLE_COLUMNS],
+                markdown_options={"link_target": "_self"},
                 page_size=15,
                 sort_action="native",
                 style_table={"overflowX": "auto"},
@@ -137,9 +139,17 @@ def kpi_cards(k: dict):
     ]
 
 
+def trip_link(trip_key: str) -> str:
+    """A table cell linking a trip to the explorer: ``[EV01/T001](/trips?trip=EV01/T001)``."""
+    from urllib.parse import quote
+
+    text = trip_key.replace("[", "\\[").replace("]", "\\]")
+    return f"[{text}](/trips?trip={quote(trip_key, safe='/')})"
+
+
 def trip_table(trips: pl.DataFrame) -> list[dict]:
     table = trips.select([c for c, _ in TABLE_COLUMNS]).with_columns(
-        pl.col(ROUNDED).round(2), pl.col("start_time").dt.strftime("%Y-%m-%d %H:%M")
+        pl.col(ROUNDED).round(2), pl.col("start_time").dt.strftime("%Y-%m-%d %H:%M"), pl.col("trip_key").map_elements(trip_link, return_dtype=pl.String)
     )
     return table.to_dicts()
 

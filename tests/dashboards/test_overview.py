@@ -159,6 +159,13 @@ def test_overview_in_a_real_browser(dash_duo, fleet_db):
     dash_duo.driver.save_screenshot(str(ARTIFACTS / "overview.png"))
     errors = [e for e in dash_duo.get_logs() or [] if e.get("level") == "SEVERE"]
     assert errors == []
+    # a trip in the table opens in the explorer (no page linked a trip to it)
+    link = dash_duo.find_element("#overview-table tbody tr:nth-child(2) a")
+    key = link.text
+    assert link.get_attribute("href").endswith(f"/trips?trip={key}")
+    link.click()
+    dash_duo.wait_for_text_to_equal("h2", "Trip explorer", timeout=20)
+    dash_duo.wait_for_text_to_equal("#explorer-summary tbody tr:nth-child(2) td:last-child", key, timeout=20)
 
 
 def test_a_date_range_typed_end_first_is_the_range_it_spans_and_kpis_say_which_trips_have_energy(analysed_db):
