@@ -199,7 +199,7 @@ def residual_distribution(trips: pl.DataFrame, max_points: int = 3000) -> go.Fig
         template=TEMPLATE,
         height=400,
         title="Per-trip energy error before and after the findings",
-        yaxis_title="trip energy residual, (measured − predicted) / measured [%]",
+        yaxis_title="(measured − predicted) / measured [%]",  # the chart title names the trip energy; the longer title overran the plot
         showlegend=False,
         margin={"t": 50},
     )
