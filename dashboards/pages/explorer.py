@@ -8,8 +8,6 @@ a browser.
 
 from __future__ import annotations
 
-from urllib.parse import quote
-
 from dash import Input, Output, ctx, dash_table, dcc, html, no_update
 
 from dashboards import ids
@@ -121,7 +119,7 @@ def url_search(trip_key: str | None, search: str | None):
     """``?trip=VEHICLE/TRIP`` for a trip picked on the page; ``no_update`` when the URL already says it (or no trip)."""
     if not trip_key or queries.raw_trip_from_search(search) == trip_key:
         return no_update
-    return "?trip=" + quote(trip_key, safe="/")
+    return queries.trip_search(trip_key)
 
 
 def _unknown_option(key: str) -> dict:

@@ -9,6 +9,7 @@ from dashboards import ids
 from dashboards.analysis import STYLE_CLASS_LABELS, STYLE_CLASSES
 from dashboards.figures import overview as figures
 from dashboards.queries import overview as queries
+from dashboards.queries.explorer import trip_search
 
 PATH = "/"
 TITLE = "Fleet overview"
@@ -101,7 +102,7 @@ def layout(db_path):
             html.P(id=ids.OVERVIEW_TABLE_NOTE, style={"color": "#555"}),
             dash_table.DataTable(
                 id=ids.OVERVIEW_TABLE,
-                # the trip opens in the explorer (a link, as the diagnosis page's trips are)
+                # a trip opens in the explorer
                 columns=[{"id": c, "name": n, **({"presentation": "markdown"} if c == "trip_key" else {})} for c, n in TABLE_COLUMNS],
                 markdown_options={"link_target": "_self"},
                 page_size=15,
@@ -141,10 +142,8 @@ def kpi_cards(k: dict):
 
 def trip_link(trip_key: str) -> str:
     """A table cell linking a trip to the explorer: ``[EV01/T001](/trips?trip=EV01/T001)``."""
-    from urllib.parse import quote
-
     text = trip_key.replace("[", "\\[").replace("]", "\\]")
-    return f"[{text}](/trips?trip={quote(trip_key, safe='/')})"
+    return f"[{text}](/trips{trip_search(trip_key)})"
 
 
 def trip_table(trips: pl.DataFrame) -> list[dict]:

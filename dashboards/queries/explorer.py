@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote
 
 import duckdb
 import polars as pl
@@ -23,7 +23,7 @@ from pipeline.models.speed_scale import trip_speed_factors
 TIMEOUT_S = 10.0
 """A trip's queries are interrupted after this long (a stuck read must not hold a Dash worker)."""
 
-__all__ = ["TripData", "database_ready", "parse_trip_key", "resolve_trip_key", "trip_data", "trip_key_readings", "trip_from_search", "trips_of_vehicle", "vehicles"]
+__all__ = ["TripData", "database_ready", "parse_trip_key", "resolve_trip_key", "trip_data", "trip_key_readings", "trip_from_search", "trip_search", "trips_of_vehicle", "vehicles"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,11 @@ def resolve_trip_key(db_path: Path, trip_key: str | None) -> tuple[str, str] | N
         return parse_trip_key(trip_key)
     with session(db_path, TIMEOUT_S) as con:
         return _resolve(con, trip_key)
+
+
+def trip_search(trip_key: str) -> str:
+    """The URL query that opens ``trip_key`` in the explorer, ``?trip=EV01/T002`` (the inverse of ``raw_trip_from_search``)."""
+    return "?trip=" + quote(trip_key, safe="/")
 
 
 def raw_trip_from_search(search: str | None) -> str | None:

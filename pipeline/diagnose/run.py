@@ -1938,7 +1938,7 @@ def _aux_where(th, params: dict) -> str:
     return f"all samples, more {' and '.join(parts)}, standing included" if parts else "all samples, standing included"
 
 
-def _where(term, th, params: dict | None = None) -> str:
+def _where(term, th, params: dict) -> str:
     if isinstance(th, ByVehicle):
         return {
             "regen_low_speed_cutoff": f"braking samples below each vehicle's cutoff speed ({th} km/h)",
@@ -1948,7 +1948,7 @@ def _where(term, th, params: dict | None = None) -> str:
         "regen_low_speed_cutoff": f"braking samples with speed < {th} km/h",
         "regen_soc_limit": f"braking samples with SOC > {th} %",
         "regen_power_limit": f"braking samples asking more than {th} kW of regeneration",
-        "auxiliary_load": _aux_where(th, params if params is not None else {"heating_below_c": 0.0, "cooling_above_c": 0.0}),
+        "auxiliary_load": _aux_where(th, params),
         "air_density": "aerodynamic drag at speed, scaled across trips by temperature",
         "rolling_temperature": "rolling resistance away from 20 degC (mostly in the cold)",
         "rolling_speed": "rolling resistance at high speed",

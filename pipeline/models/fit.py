@@ -331,7 +331,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
         pred_folder = predictions_dir(db_path) / f"fit_{fit_id}"
         _write_predictions(pred_folder, tables.pop("sample_predictions"))
         with store.publish(db_path) as wcon:
-            diagnosed = wcon.execute("select max(diagnosed_at) from diagnosis_runs").fetchone()[0] if wcon.execute("select count(*) from duckdb_tables() where table_name = 'diagnosis_runs'").fetchone()[0] else None
+            diagnosed = wcon.execute("select max(diagnosed_at) from diagnosis_runs").fetchone()[0]  # (publish applies the schema)
             if diagnosed is not None:
                 # its 'diagnosed' rows go with the fit's (one delete below); the report stays, marked out of date
                 out.warnings.append(f"the stored diagnosis ({diagnosed:%Y-%m-%d %H:%M} UTC) compared with the fit this one replaces: its 'diagnosed' predictions are cleared; run `evpipe diagnose` again")
@@ -375,8 +375,8 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     s = {c: samples[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("segment_id", "elapsed_s", "dt_s", "speed_mps", "accel_mps2", "grade_pct", "altitude_smooth_m", "battery_power_w", "aux_power_w", "motor_torque_nm")}
     trip_key_s = (samples["vehicle_id"] + "/" + samples["trip_id"]).to_numpy()
     trip_keys = unique_trip_keys(trips)
-    # (vehicle, trip) of each key, kept beside it: a "/" in a vehicle id makes the key unsplittable
-    key_parts = dict(zip(trip_keys, zip(trips["vehicle_id"].to_list(), trips["trip_id"].to_list(), strict=True), strict=True))
+    # each trip's ids from the columns, by position: a "/" in a vehicle id makes the key unsplittable
+    trip_vehicle, trip_ids = trips["vehicle_id"].to_list(), trips["trip_id"].to_list()
     code_of = {k: i for i, k in enumerate(trip_keys)}
     trip_code = np.array([code_of[k] for k in trip_key_s]) if samples.height else np.zeros(0, int)
     n_trips = len(trip_keys)
@@ -384,7 +384,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     battery_trips = [k for k in trip_keys if has_batt[k]]
     k_folds = max(1, min(folds, len(battery_trips)))
     out.n_folds = k_folds
-    fold_of = fold_of_trips(battery_trips, [key_parts[k][0] for k in battery_trips], k_folds, seed)
+    fold_of = fold_of_trips(battery_trips, [v for k, v in zip(trip_keys, trip_vehicle, strict=True) if has_batt[k]], k_folds, seed)
     sample_fold = np.array([fold_of.get(k, -1) for k in trip_key_s]) if samples.height else np.zeros(0, int)
     sample_batt = sample_fold >= 0
     dt_s = s["dt_s"]
@@ -534,8 +534,8 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         pred[m][fill] = e_full[fill]
         # A battery trip predicted by the full fit (no other fold to learn from) was seen in fitting.
         heldout[m][fill & (trip_fold >= 0)] = False
-        for i, k in enumerate(trip_keys):
-            if not vdata[key_parts[k][0]].free and m == "baseline" and trip_fold[i] >= 0:
+        for i, vid in enumerate(trip_vehicle):
+            if not vdata[vid].free and m == "baseline" and trip_fold[i] >= 0:
                 heldout[m][i] = True  # nothing was fitted: the table's parameters
     if regression_fit is not None:
         e_reg = reg.predict_regression(regression_fit, features) * trips["distance_km"].to_numpy() / 100.0
@@ -557,8 +557,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     batt_time = np.bincount(trip_code, weights=np.where(sample_batt, dt_s, 0.0), minlength=n_trips)
     for m in MODELS:
         err[m] = np.full(n_trips, np.nan)
-        for i, k in enumerate(trip_keys):
-            v, t = key_parts[k]
+        for i, (v, t) in enumerate(zip(trip_vehicle, trip_ids, strict=True)):
             p = pred[m][i]
             pred_rows.append({"vehicle_id": v, "trip_id": t, "model": m, "energy_kwh_measured": measured_col[i], "energy_kwh_predicted": None if not np.isfinite(p) else float(p), "heldout": bool(heldout[m][i]), "fit_id": fit_id})
             if measured_col[i] is not None and np.isfinite(p):
@@ -567,7 +566,7 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
                 rmse = float(np.sqrt(sample_err_sq[m][i] / batt_time[i])) if (m in sample_err_sq and batt_time[i] > 0) else None
                 stats_rows.append({"vehicle_id": v, "trip_id": t, "model": m, "energy_error_kwh": float(e), "energy_error_pct": float(err[m][i]), "power_rmse_w": rmse, "residual_mean_w": (float(sample_res[m][i] / batt_time[i]) if (m in sample_res and batt_time[i] > 0) else None), "fit_id": fit_id})
     summary_rows = []
-    veh_of_trip = np.array([key_parts[k][0] for k in trip_keys])
+    veh_of_trip = np.array(trip_vehicle)
     for m in MODELS:
         for vid in [None, *sorted(vdata)]:
             sel = np.isfinite(err[m]) & heldout[m] & (trip_fold >= 0) & ((veh_of_trip == vid) if vid else True)

@@ -151,12 +151,9 @@ def write_batch(con, *, run_id, started, source, root, results, touched, vehicle
 
     if replaced_keys:
         keys = pl.DataFrame(replaced_keys, schema=["vehicle_id", "trip_id"], orient="row")
-        con.register("_replaced", keys.to_arrow())
-        con.execute("delete from trips using _replaced r where trips.vehicle_id = r.vehicle_id and trips.trip_id = r.trip_id")
-        con.unregister("_replaced")
-        # the models' rows describe the content they fitted (a trial's example query showed a
+        # the models' rows go with the old content they fitted (a trial's example query showed a
         # shortened trip's new distance beside its old measured and predicted energy)
-        _delete_trips_rows(con, MODEL_OUTPUT_TABLES, keys)
+        _delete_trips_rows(con, ("trips", *MODEL_OUTPUT_TABLES), keys)
     if unchanged:
         # a trip moved to another file unchanged is that file's now: the file it left no longer
         # holds it, and reading that file again must not take the trip for one cut out of it
