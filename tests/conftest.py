@@ -27,8 +27,8 @@ def real_data() -> Path:
 def pytest_collection_modifyitems(config, items):
     """Keep what must not run side by side on one worker when the suite runs on pytest-xdist.
 
-    `make test` runs two workers (``-n 2 --dist loadgroup``): most tests spend their time
-    in single-threaded Python, so one process left a core idle. A module's tests stay
+    `make test` runs a worker per core (``-n auto --dist loadgroup``): most tests spend their
+    time in single-threaded Python, so one process left a core idle. A module's tests stay
     together (their module- and session-scoped fleets are built once, not once a worker),
     and every browser test goes to one worker: ``dash_duo`` serves on port 8050.
     """
