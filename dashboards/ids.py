@@ -3,6 +3,7 @@
 URL = "app-url"
 PAGE = "app-page"
 NAV = "app-nav"
+FLEET_FILTER = "app-fleet-filter"  # the vehicle and dates the analysis pages share (dashboards.pages.overview.remember_filters)
 
 OVERVIEW_VEHICLE = "overview-vehicle"
 OVERVIEW_DATES = "overview-dates"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import plotly.graph_objects as go
 import plotly.io as pio
 
@@ -38,3 +40,16 @@ def bin_means_traces(bins: tuple, name: str, bin_label: str, **style) -> list[go
     return [
         go.Scatter(x=centres, y=means, name=name, customdata=counts, hovertemplate=hover, **style)
     ]
+
+
+def titled(title: str, lines: tuple[str, ...] | list[str] = (), width: int = 90) -> tuple[dict, int]:
+    """A title with small subtitle lines wrapped at ``width`` characters; returns (title, top margin [px]).
+
+    Plotly does not wrap a title: a long subtitle ran past a half-width chart's edge and was cut
+    ("cobblestone (" at 1400 px). The top margin grows with the lines so none sits on the plot.
+    """
+    wrapped = [w for line in lines if line for w in textwrap.wrap(line, width, break_on_hyphens=False)]
+    text = title + ("<br><sup>" + "<br>".join(wrapped) + "</sup>" if wrapped else "")
+    # hung below the toolbar (about 30 px at the top right, over a long title at 800-1400 px): a
+    # centred title grows both ways and its last lines sat on the plot (a line is about 22 px)
+    return {"text": text, "yref": "container", "y": 1, "yanchor": "top", "pad": {"t": 34}}, 76 + 22 * len(wrapped)

@@ -13,7 +13,7 @@ import numpy as np
 import plotly.graph_objects as go
 import polars as pl
 
-from dashboards.figures.common import TEMPLATE, empty_figure
+from dashboards.figures.common import TEMPLATE, empty_figure, titled
 
 __all__ = ["RESIDUAL_X", "empty_figure", "location_bars", "order_bins", "residual_distribution", "trip_residuals"]
 
@@ -88,15 +88,16 @@ def location_bars(locations: pl.DataFrame, dimension: str, highlight_bins: froze
             ),
         )
     fig.add_hline(y=0, line={"color": "#424242", "width": 1})
+    heading, top = titled(title or f"Where the residual energy sits: by {dimension.replace('_', ' ')}")
     fig.update_layout(
         template=TEMPLATE,
         barmode="group",
-        height=380,
-        title=title or f"Where the residual energy sits: by {dimension.replace('_', ' ')}",
+        height=330 + top,
+        title=heading,
         xaxis_title=dimension.replace("_", " "),
         yaxis_title="residual energy, measured − predicted [kWh]",
         legend={"orientation": "h", "y": -0.25},
-        margin={"t": 50, "b": 40},
+        margin={"t": top, "b": 40},
     )
     fig.update_xaxes(type="category")
     return fig
@@ -153,19 +154,18 @@ def trip_residuals(trips: pl.DataFrame, x_col: str, highlight_trips: frozenset[s
             )
         )
     fig.add_hline(y=0, line={"color": "#424242", "width": 1})
-    title = "Per-trip residual energy before and after the findings"
-    if highlight_trips:
-        title += " (ringed: the selected finding's trips)"
+    lines = ["ringed: the selected finding's trips" if highlight_trips else ""]
     if trips.height < n_all:
-        title += f"<br><sup>{trips.height:,} of {n_all:,} trips drawn (an even sample)</sup>"
+        lines.append(f"{trips.height:,} of {n_all:,} trips drawn (an even sample)")
+    heading, top = titled("Per-trip residual energy before and after the findings", lines)
     fig.update_layout(
         template=TEMPLATE,
-        height=400,
-        title=title,
+        height=350 + top,
+        title=heading,
         xaxis_title=RESIDUAL_X[x_col],
         yaxis_title="residual energy, measured − predicted [kWh]",
         legend={"orientation": "h", "y": -0.2},
-        margin={"t": 50},
+        margin={"t": top},
     )
     return fig
 
@@ -195,12 +195,13 @@ def residual_distribution(trips: pl.DataFrame, max_points: int = 3000) -> go.Fig
                 hovertemplate=f"{part.height:,} trips<br>quartiles %{{q1:.1f}}, %{{median:.1f}}, %{{q3:.1f}} %<extra></extra>",
             )
     fig.add_hline(y=0, line={"color": "#424242", "width": 1})
+    heading, top = titled("Per-trip energy error before and after the findings")
     fig.update_layout(
         template=TEMPLATE,
-        height=400,
-        title="Per-trip energy error before and after the findings",
+        height=350 + top,
+        title=heading,
         yaxis_title="(measured − predicted) / measured [%]",  # the chart title names the trip energy; the longer title overran the plot
         showlegend=False,
-        margin={"t": 50},
+        margin={"t": top},
     )
     return fig

@@ -6,7 +6,7 @@ import numpy as np
 import plotly.graph_objects as go
 import polars as pl
 
-from dashboards.figures.common import TEMPLATE, empty_figure
+from dashboards.figures.common import TEMPLATE, empty_figure, titled
 
 __all__ = ["consumption_trend", "empty_figure", "vehicle_consumption"]
 
@@ -103,11 +103,12 @@ def consumption_trend(weekly: pl.DataFrame) -> go.Figure:
                 hovertemplate=hover,
             )
         )
+    heading, top = titled("Weekly consumption")
     fig.update_layout(
         template=TEMPLATE,
-        height=360,
-        margin={"t": 40},
-        title="Weekly consumption",
+        height=320 + top,
+        margin={"t": top},
+        title=heading,
         legend={"title": "vehicle"},
     )
     fig.update_xaxes(title="week (UTC, starting Monday)")
@@ -134,11 +135,12 @@ def vehicle_consumption(summary: pl.DataFrame) -> go.Figure:
             "%{customdata[2]:,.1f} kWh<br>median PKE %{customdata[3]:.2f} m/s²<extra></extra>",
         )
     )
+    heading, top = titled("Consumption per vehicle (distance-weighted over trips with battery data)")
     fig.update_layout(
         template=TEMPLATE,
-        height=340,
-        margin={"t": 40},
-        title="Consumption per vehicle (distance-weighted over trips with battery data)",
+        height=300 + top,
+        margin={"t": top},
+        title=heading,
     )
     fig.update_xaxes(title="vehicle", type="category")
     fig.update_yaxes(title="consumption [kWh/100 km]")

@@ -7,7 +7,7 @@ import plotly.graph_objects as go
 import polars as pl
 
 from dashboards.analysis import STYLE_CLASSES
-from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure
+from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure, titled
 from dashboards.figures.temperature import CATEGORY_COLOURS
 
 __all__ = ["METRICS", "class_bars", "empty_figure", "metric_scatter"]
@@ -58,11 +58,12 @@ def metric_scatter(markers: pl.DataFrame, metric: str, n_total: int, bins: tuple
         f" (a random sample of {n_total:,}; bin means use all)" if shown < n_total else ""
     )
     fig = go.Figure(traces)
+    heading, top = titled("Consumption vs driving style", [sub])
     fig.update_layout(
         template=TEMPLATE,
-        height=460,
-        margin={"t": 60},
-        title={"text": f"Consumption vs driving style<br><sup>{sub}</sup>"},
+        height=400 + top,
+        margin={"t": top},
+        title=heading,
         legend={"title": "style class"},
     )
     fig.update_xaxes(title=METRICS[metric])
@@ -94,13 +95,12 @@ def class_bars(classes: pl.DataFrame) -> go.Figure:
             "hard braking %{customdata[3]:.1f} %<br>mean speed %{customdata[4]:.0f} km/h<extra></extra>",
         )
     )
+    heading, top = titled("Consumption per style class", ["classes: fleet PKE terciles; raw, distance-weighted"])
     fig.update_layout(
         template=TEMPLATE,
-        height=380,
-        margin={"t": 60},
-        title={
-            "text": "Consumption per style class<br><sup>classes: fleet PKE terciles; raw, distance-weighted</sup>"
-        },
+        height=320 + top,
+        margin={"t": top},
+        title=heading,
     )
     fig.update_xaxes(title="style class")
     fig.update_yaxes(title="consumption [kWh/100 km]")

@@ -7,7 +7,7 @@ import plotly.graph_objects as go
 import polars as pl
 
 from dashboards.analysis import Effect, SurfaceEffects
-from dashboards.figures.common import TEMPLATE, empty_figure
+from dashboards.figures.common import TEMPLATE, empty_figure, titled
 
 __all__ = ["distribution", "effects_figure", "empty_figure"]
 
@@ -34,18 +34,11 @@ def distribution(quantiles: pl.DataFrame, grouping: str) -> go.Figure:
         )
     )
     counts = ", ".join(
-        f"{c} {n:,} trips at {v:.0f} km/h"
+        f"{c}\u00a0{n:,}\u00a0trip{'' if n == 1 else 's'}\u00a0at\u00a0{v:.0f}\u00a0km/h"
         for c, n, v in d.select("category", "n_trips", "mean_speed_kmh").rows()
     )
-    fig.update_layout(
-        template=TEMPLATE,
-        height=380,
-        margin={"t": 70},
-        showlegend=False,
-        title={
-            "text": f"Raw consumption per {LABELS[grouping]} (whiskers 5-95 %, not normalised)<br><sup>{counts}</sup>"
-        },
-    )
+    title, top = titled(f"Raw consumption per {LABELS[grouping]} (whiskers 5-95 %, not normalised)", [counts], width=150)
+    fig.update_layout(template=TEMPLATE, height=360 + top, margin={"t": top}, showlegend=False, title=title)
     fig.update_xaxes(title=f"{LABELS[grouping]} (largest share of the trip's distance)")
     fig.update_yaxes(title="consumption [kWh/100 km]")
     return fig
@@ -114,16 +107,12 @@ def effects_figure(effects: SurfaceEffects | None, grouping: str) -> go.Figure:
             "Extra consumption per road condition (dry = 0)",
             "extra consumption vs dry [kWh/100 km]",
         )
-    fig.update_layout(
-        template=TEMPLATE,
-        height=380,
-        margin={"t": 95 if hidden else 70},
-        barmode="group",
-        title={"text": f"{title}<br><sup>{effects.n_trips:,} trips; {effects.note}"
-               + (f"<br>not shown (under {floor_km:.0f} km driven, or an interval reaching 0): " + ", ".join(f"{e.name} ({e.exposure_km:.1f} km)" for e in hidden) if hidden else "")
-               + "</sup>"},
-        legend={"orientation": "h", "y": -0.2},
-    )
+    lines = [f"{effects.n_trips:,} trip{'' if effects.n_trips == 1 else 's'}; {effects.note}"]
+    if hidden:
+        lines.append(f"not shown (under {floor_km:.0f} km driven, or an interval reaching 0): " + ", ".join(f"{e.name}\u00a0({e.exposure_km:.1f}\u00a0km)" for e in hidden))  # kept on one line
+    # half the page wide: about 90 characters of subtitle at 1400 px
+    heading, top = titled(title, lines, width=90)
+    fig.update_layout(template=TEMPLATE, height=330 + top, margin={"t": top}, barmode="group", title=heading, legend={"orientation": "h", "y": -0.2})
     fig.update_xaxes(title=LABELS[grouping].replace("main ", ""))
     fig.update_yaxes(title=ytitle)
     return fig

@@ -7,7 +7,7 @@ import plotly.graph_objects as go
 import polars as pl
 
 from dashboards.analysis import TemperatureCurve
-from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure
+from dashboards.figures.common import TEMPLATE, bin_means_traces, empty_figure, titled
 
 __all__ = ["CATEGORY_COLOURS", "empty_figure", "temperature_scatter"]
 
@@ -117,11 +117,12 @@ def temperature_scatter(
         f" (a random sample of {n_total:,}; bins and fit use all)" if shown < n_total else ""
     )
     fig = go.Figure(traces)
+    heading, top = titled(title, [subtitle])
     fig.update_layout(
         template=TEMPLATE,
-        height=520,
-        margin={"t": 60},
-        title={"text": f"{title}<br><sup>{subtitle}</sup>"},
+        height=460 + top,
+        margin={"t": top},
+        title=heading,
         legend={"title": legend_title},
     )
     fig.update_xaxes(title="mean ambient temperature [°C]")

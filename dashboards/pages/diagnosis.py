@@ -288,7 +288,7 @@ def _dimension_options(dims) -> list[dict]:
     return [{"label": f"{d.replace('_', ' ')} ({present[d]} bins)", "value": d} for d in ordered]
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     finding_options, dimension_options = [], []
     if queries.database_ready(db_path):
         try:

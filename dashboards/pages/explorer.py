@@ -36,10 +36,12 @@ EVENT_COLUMNS = [("rule", "rule"), ("action", "action"), ("n_samples", "samples"
 TABLE_STYLE = {"style_table": {"overflowX": "auto"}, "style_cell": {"textAlign": "left", "fontFamily": "system-ui, sans-serif", "fontSize": "13px", "padding": "2px 8px"}}
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     vehicles = queries.vehicles(db_path) if queries.database_ready(db_path) else None
     options = [] if vehicles is None else [{"label": f"{v} ({m or 'model unknown'}, {n} trips)", "value": v} for v, m, n in vehicles.rows()]
-    first = options[0]["value"] if options else None
+    # without a ?trip= link, the vehicle the analysis pages were filtered to (dashboards.pages.overview.remember_filters)
+    shared = (filters or {}).get("vehicle")
+    first = shared if shared in {o["value"] for o in options} else (options[0]["value"] if options else None)
     return html.Div(
         [
             html.H2(TITLE),

@@ -57,27 +57,65 @@ def style_options() -> list[dict]:
     ]
 
 
-def filter_bar(db_path, vehicle_id: str, dates_id: str, extra: list | None = None):
-    """The vehicle and date filters every analysis page starts with (plus page-specific controls)."""
+def filter_bar(db_path, vehicle_id: str, dates_id: str, extra: list | None = None, shared: dict | None = None):
+    """The vehicle and date filters every analysis page starts with (plus page-specific controls).
+
+    ``shared``: the fleet filter the last analysis page was left with (``ids.FLEET_FILTER``,
+    written by ``remember_filters``), so a vehicle and dates picked on one page hold on the
+    next; a vehicle this database does not have is dropped. The calendar opens on the
+    month of the range's start or, without one, of the fleet's first trip.
+    """
+    options = vehicle_options(db_path)
+    shared = shared or {}
+    vehicle = shared.get("vehicle") or ""
+    if vehicle not in {o["value"] for o in options}:
+        vehicle = ""
+    start, end = shared.get("start") or None, shared.get("end") or None
+    first_day = queries.trip_dates(db_path)[0] if queries.database_ready(db_path) else None
     return html.Div(
         [
             html.Label("Vehicle", htmlFor=vehicle_id),
             dcc.Dropdown(
                 id=vehicle_id,
-                options=vehicle_options(db_path),
-                value="",
+                options=options,
+                value=vehicle,
                 clearable=False,
                 style={"width": "320px"},
             ),
             html.Label("Trip start between"),
-            dcc.DatePickerRange(id=dates_id, display_format="YYYY-MM-DD"),
+            dcc.DatePickerRange(
+                id=dates_id,
+                display_format="YYYY-MM-DD",
+                start_date=start,
+                end_date=end,
+                initial_visible_month=start or first_day,
+                clearable=True,
+            ),
             *(extra or []),
         ],
         style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},
     )
 
 
-def layout(db_path):
+def remember_filters(app, vehicle_id: str, dates_id: str) -> None:
+    """Keep a page's vehicle and dates in ``ids.FLEET_FILTER`` (the browser tab's session) for the next page.
+
+    Not on the page's first render (``prevent_initial_call``): the values it renders with
+    came from the store.
+    """
+
+    @app.callback(
+        Output(ids.FLEET_FILTER, "data", allow_duplicate=True),
+        Input(vehicle_id, "value"),
+        Input(dates_id, "start_date"),
+        Input(dates_id, "end_date"),
+        prevent_initial_call=True,
+    )
+    def _remember(vehicle, start, end):
+        return {"vehicle": vehicle or "", "start": start, "end": end}
+
+
+def layout(db_path, filters: dict | None = None):
     style_filter = [
         html.Label("Driving style", htmlFor=ids.OVERVIEW_STYLE),
         dcc.Dropdown(
@@ -91,7 +129,7 @@ def layout(db_path):
     return html.Div(
         [
             html.H2(TITLE),
-            filter_bar(db_path, ids.OVERVIEW_VEHICLE, ids.OVERVIEW_DATES, style_filter),
+            filter_bar(db_path, ids.OVERVIEW_VEHICLE, ids.OVERVIEW_DATES, style_filter, shared=filters),
             html.Div(
                 id=ids.OVERVIEW_KPIS,
                 className="kpis",
@@ -185,7 +223,7 @@ def overview_outputs(db_path, vehicle_id, start, end, style_class=""):
         trips = queries.trips(con, params)
     n = kpis["n_trips"]
     note = (
-        f"{n} trips, newest first"
+        ("1 trip" if n == 1 else f"{n} trips, newest first")
         if n <= trips.height
         else f"the latest {trips.height} of {n:,} trips (the figures above use all of them)"
     )
@@ -199,6 +237,8 @@ def overview_outputs(db_path, vehicle_id, start, end, style_class=""):
 
 
 def register_callbacks(app, db_path):
+    remember_filters(app, ids.OVERVIEW_VEHICLE, ids.OVERVIEW_DATES)
+
     @app.callback(
         Output(ids.OVERVIEW_KPIS, "children"),
         Output(ids.OVERVIEW_TREND, "figure"),

@@ -40,7 +40,7 @@ def limits_text() -> str:
     )
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     options = [{"label": f"{p.name}: {p.title}", "value": p.name} for p in queries.presets()]
     return html.Div(
         [

@@ -9,7 +9,7 @@ from dash import Input, Output, dcc, html
 from dashboards import ids
 from dashboards.analysis import binned_means, calmer_style_saving, classify_style
 from dashboards.figures import style as figures
-from dashboards.pages.overview import NO_DATABASE, filter_bar
+from dashboards.pages.overview import NO_DATABASE, filter_bar, remember_filters
 from dashboards.queries import overview as base
 from dashboards.queries import style as queries
 
@@ -31,7 +31,7 @@ METHOD = (
 )
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     controls = [
         html.Label("Style metric", htmlFor=ids.STYLE_METRIC),
         dcc.Dropdown(
@@ -45,7 +45,7 @@ def layout(db_path):
     return html.Div(
         [
             html.H2(TITLE),
-            filter_bar(db_path, ids.STYLE_VEHICLE, ids.STYLE_DATES, controls),
+            filter_bar(db_path, ids.STYLE_VEHICLE, ids.STYLE_DATES, controls, shared=filters),
             html.Div(id=ids.STYLE_SAVING, style={"margin": "12px 0", "fontSize": "15px"}),
             html.Div(
                 [
@@ -142,6 +142,8 @@ def style_outputs(db_path, vehicle_id, start, end, metric="pke_mps2"):
 
 
 def register_callbacks(app, db_path):
+    remember_filters(app, ids.STYLE_VEHICLE, ids.STYLE_DATES)
+
     @app.callback(
         Output(ids.STYLE_SAVING, "children"),
         Output(ids.STYLE_SCATTER, "figure"),

@@ -7,7 +7,7 @@ from dash import Input, Output, dcc, html
 from dashboards import ids
 from dashboards.analysis import surface_effects
 from dashboards.figures import surface as figures
-from dashboards.pages.overview import NO_DATABASE, filter_bar
+from dashboards.pages.overview import NO_DATABASE, filter_bar, remember_filters
 from dashboards.queries import overview as base
 from dashboards.queries import surface as queries
 from pipeline.schema import ROAD_CONDITIONS, ROAD_SURFACES
@@ -46,7 +46,7 @@ def no_trips_message(con, params: list, needs: tuple[str, ...] = ("surface", "co
     return NO_TRIPS
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     controls = [
         dcc.RadioItems(
             id=ids.SURFACE_GROUPING, options=GROUPING_OPTIONS, value="surface", inline=True
@@ -55,7 +55,7 @@ def layout(db_path):
     return html.Div(
         [
             html.H2(TITLE),
-            filter_bar(db_path, ids.SURFACE_VEHICLE, ids.SURFACE_DATES, controls),
+            filter_bar(db_path, ids.SURFACE_VEHICLE, ids.SURFACE_DATES, controls, shared=filters),
             dcc.Graph(id=ids.SURFACE_DISTRIBUTION),
             html.Div(
                 [
@@ -134,6 +134,8 @@ def effects_outputs(db_path, vehicle_id, start, end):
 
 
 def register_callbacks(app, db_path):
+    remember_filters(app, ids.SURFACE_VEHICLE, ids.SURFACE_DATES)
+
     @app.callback(
         Output(ids.SURFACE_DISTRIBUTION, "figure"),
         Input(ids.SURFACE_VEHICLE, "value"),

@@ -9,7 +9,7 @@ from dash import Input, Output, dcc, html
 from dashboards import ids
 from dashboards.analysis import binned_means, classify_style, fit_temperature_curve
 from dashboards.figures import temperature as figures
-from dashboards.pages.overview import NO_DATABASE, filter_bar
+from dashboards.pages.overview import NO_DATABASE, filter_bar, remember_filters
 from dashboards.queries import overview as base
 from dashboards.queries import temperature as queries
 
@@ -35,7 +35,7 @@ METHOD = (
 )
 
 
-def layout(db_path):
+def layout(db_path, filters: dict | None = None):
     controls = [
         dcc.RadioItems(
             id=ids.TEMPERATURE_COLOUR, options=COLOUR_OPTIONS, value="surface", inline=True
@@ -51,7 +51,7 @@ def layout(db_path):
     return html.Div(
         [
             html.H2(TITLE),
-            filter_bar(db_path, ids.TEMPERATURE_VEHICLE, ids.TEMPERATURE_DATES, controls),
+            filter_bar(db_path, ids.TEMPERATURE_VEHICLE, ids.TEMPERATURE_DATES, controls, shared=filters),
             dcc.Graph(id=ids.TEMPERATURE_SCATTER),
             html.Div(id=ids.TEMPERATURE_SUMMARY),
             html.P(METHOD, style={"color": "#555", "fontSize": "13px", "maxWidth": "960px"}),
@@ -112,6 +112,8 @@ def temperature_outputs(
 
 
 def register_callbacks(app, db_path):
+    remember_filters(app, ids.TEMPERATURE_VEHICLE, ids.TEMPERATURE_DATES)
+
     @app.callback(
         Output(ids.TEMPERATURE_SCATTER, "figure"),
         Output(ids.TEMPERATURE_SUMMARY, "children"),

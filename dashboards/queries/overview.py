@@ -79,3 +79,9 @@ def vehicle_summary(con, params: list) -> pl.DataFrame:
 def vehicles(db_path: Path) -> pl.DataFrame:
     """vehicle_id, model, n_trips of every vehicle (the vehicle filter's options)."""
     return query(db_path, "vehicles")
+
+
+def trip_dates(db_path: Path) -> tuple[str | None, str | None]:
+    """(first, last) day a trip starts on, ``YYYY-MM-DD`` (UTC), or (None, None) without trips."""
+    first, last = query(db_path, "trip_dates").row(0)
+    return (first.isoformat() if first else None, last.isoformat() if last else None)

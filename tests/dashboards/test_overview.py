@@ -152,7 +152,7 @@ def test_overview_in_a_real_browser(dash_duo, fleet_db):
         # taken once, before the callback ran, raced with it)
         rows = len(dash_duo.find_elements("#overview-table tbody tr")) - 1
         note = dash_duo.find_element("#overview-table-note").text
-        return rows < 4 and note == f"{rows} trips, newest first"
+        return rows < 4 and note == ("1 trip" if rows == 1 else f"{rows} trips, newest first")
 
     WebDriverWait(dash_duo.driver, 20).until(settled)
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
@@ -180,3 +180,46 @@ def test_a_date_range_typed_end_first_is_the_range_it_spans_and_kpis_say_which_t
     assert 0 < n_batt < n  # the fleet logs some trips without battery data
     cards = json.dumps(forward[0], default=str)
     assert f"energy [kWh] ({n_batt} of {n} trips with battery data)" in cards and "(over those trips)" in cards
+
+
+@pytest.mark.browser
+def test_the_vehicle_and_dates_picked_hold_on_the_next_page_and_the_calendar_opens_on_the_fleet(dash_duo, analysed_db):
+    """A trial picked a vehicle on the overview, went to another page and found every vehicle again
+    (each page had filters of its own), and the calendar opened on today's month, not the fleet's."""
+    from selenium.webdriver.common.keys import Keys
+
+    first_day, last_day = queries.trip_dates(analysed_db)
+    vehicles = run_query(analysed_db, "select vehicle_id from vehicles order by vehicle_id")["vehicle_id"].to_list()
+    app = create_app(analysed_db)
+    dash_duo.start_server(app, host="127.0.0.1")
+    dash_duo.wait_for_text_to_equal("h2", "Fleet overview", timeout=20)
+    dash_duo.wait_for_element("#overview-table .dash-cell", timeout=20)
+    dash_duo.find_element("#overview-dates-wrapper").click()
+    month = date.fromisoformat(first_day).strftime("%B %Y")
+    assert month != date.today().strftime("%B %Y")  # else the test could not tell
+    dash_duo.wait_for_contains_text(".dash-datepicker", month, timeout=10)
+    dash_duo.find_element("h2").click()
+    dash_duo.select_dcc_dropdown("#overview-vehicle", index=2)
+    dash_duo.wait_for_text_to_equal("#overview-table-note", "8 trips, newest first", timeout=20)
+    n_in_range = run_query(
+        analysed_db, "select count(*) from trips where vehicle_id = $1 and start_time < cast($2 as date) + interval 1 day", params=[vehicles[1], first_day]
+    ).item()
+    assert 0 < n_in_range < 8, n_in_range
+    for box, day in (("#overview-dates", first_day), ("#overview-dates-end-date", first_day)):
+        field = dash_duo.find_element(box)
+        field.send_keys(Keys.CONTROL, "a")
+        field.send_keys(day, Keys.ENTER)
+    dash_duo.find_element("h2").click()
+    dash_duo.wait_for_text_to_equal("#overview-table-note", "1 trip" if n_in_range == 1 else f"{n_in_range} trips, newest first", timeout=20)
+    dash_duo.find_element("#app-nav a[href='/temperature']").click()
+    dash_duo.wait_for_text_to_equal("h2", "Consumption vs temperature", timeout=20)
+    dash_duo.wait_for_contains_text("#temperature-vehicle", vehicles[1], timeout=20)
+    assert dash_duo.find_element("#temperature-dates").get_attribute("value") == first_day
+    assert dash_duo.find_element("#temperature-dates-end-date").get_attribute("value") == first_day
+    dash_duo.find_element("#app-nav a[href='/surface']").click()
+    dash_duo.wait_for_text_to_equal("h2", "Consumption vs road surface", timeout=20)
+    dash_duo.wait_for_contains_text("#surface-vehicle", vehicles[1], timeout=20)
+    # the explorer, opened without a trip link, starts on that vehicle
+    dash_duo.find_element("#app-nav a[href='/trips']").click()
+    dash_duo.wait_for_text_to_equal("h2", "Trip explorer", timeout=20)
+    dash_duo.wait_for_contains_text("#explorer-vehicle", vehicles[1], timeout=20)

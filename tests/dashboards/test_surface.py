@@ -136,5 +136,5 @@ def test_a_surface_driven_for_a_few_km_is_named_not_drawn():
     effects = SurfaceEffects(surfaces, conditions, 120, True, "adjusted", 50.0, 5.0, 10.0, ())
     fig = effects_figure(effects, "surface")
     assert set(fig.data[0].x) == {"highway", "city_smooth"}
-    assert "cobblestone (3.2 km)" in fig.layout.title.text
+    assert "cobblestone (3.2 km)" in fig.layout.title.text.replace("\u00a0", " ")  # name and km kept on one line (non-breaking)
     assert set(effects_figure(effects, "condition").data[0].x) == {"dry", "wet"}
