@@ -249,3 +249,65 @@ def _segments(segment_id: np.ndarray) -> list[tuple[int, int]]:
 
 segments = _segments
 __all__ = ["repair_speed", "lowpass_speed_mps", "lowpass_cutoff_hz", "speed_noise_sd_mps", "smooth_time_base_s", "segments", "runs"]
+
+
+SIGN_FLIP_SHARE = 0.5
+"""A speed negative on more than this share of its moving samples is logged with the wrong sign:
+reversing is a few metres at walking pace, not most of a trip."""
+GPS_CHORD_S = 30.0
+"""Window of the GPS travel check: chords between fixes this far apart, long enough that a parked
+receiver's few metres of noise add little (4 m a chord against 400 m at 50 km/h)."""
+GPS_TRAVEL_MIN_M = 1000.0
+SPEED_GPS_SHARE_MIN = 0.2
+"""A speed signal covering under this share of the GPS travel is dead, not a tyre (the scale
+check takes 0.92-1.08) nor a unit (mph reads 0.62)."""
+
+
+def flip_inverted_sign(speed_kmh: np.ndarray) -> tuple[np.ndarray, CleaningEvent | None]:
+    """A speed logged negative over most of a trip made positive (``speed_sign_flipped``).
+
+    Sample by sample a negative speed is invalid (``repair_speed``); over a whole trip it is a
+    channel with its sign inverted: every value was then interpolated from nothing, and a trip
+    driven 15.6 km was stored at 0 km.
+    """
+    v = np.asarray(speed_kmh, dtype=float)
+    moving = np.isfinite(v) & (np.abs(v) > 1.0)
+    n_neg = int((moving & (v < 0)).sum())
+    if not moving.any() or n_neg <= SIGN_FLIP_SHARE * moving.sum():
+        return v, None
+    share = n_neg / moving.sum()
+    return -v, CleaningEvent(
+        "speed_sign_flipped", "repaired", n_neg,
+        f"speed negative on {100 * share:.0f} % of the moving samples: logged with its sign inverted; made positive",
+    )  # fmt: skip
+
+
+def gps_travel_m(lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> float:
+    """Distance the GPS fixes travel [m], as chords between fixes ``GPS_CHORD_S`` apart (0 without fixes)."""
+    ok = np.isfinite(lat_deg) & np.isfinite(lon_deg)
+    if ok.sum() < 2:
+        return 0.0
+    t, lat, lon = t_s[ok], np.radians(lat_deg[ok]), np.radians(lon_deg[ok])
+    ends = np.searchsorted(t, np.arange(t[0], t[-1], GPS_CHORD_S), side="left")
+    ends = np.unique(np.append(ends, len(t) - 1))
+    a, b = ends[:-1], ends[1:]
+    # haversine on a 6371 km sphere
+    h = np.sin((lat[b] - lat[a]) / 2) ** 2 + np.cos(lat[a]) * np.cos(lat[b]) * np.sin((lon[b] - lon[a]) / 2) ** 2
+    return float(np.sum(2 * 6_371_000.0 * np.arcsin(np.sqrt(np.clip(h, 0, 1)))))
+
+
+def dead_speed_reason(v_mps: np.ndarray, dt_s: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> str | None:
+    """Why a trip's speed cannot be used, or None: it covers almost nothing of what GPS travels.
+
+    A speed stuck at 0 (a dead sensor or CAN signal) over a trip the GPS sees driven made a 0 km
+    trip whose energy the models trained on (held-out error of the vehicle's other trips 0.2 %
+    -> 11 %). Without positions nothing can tell a dead speed from a parked car.
+    """
+    travel = gps_travel_m(lat_deg, lon_deg, t_s)
+    covered = float(np.nansum(v_mps * dt_s))
+    if travel < GPS_TRAVEL_MIN_M or covered >= SPEED_GPS_SHARE_MIN * travel:
+        return None
+    return (
+        f"the speed signal covers {covered / 1000:.2f} km where the GPS positions travel {travel / 1000:.1f} km: "
+        "a dead or disconnected speed channel; without speed the trip's distance, road load and energy per km cannot be known"
+    )

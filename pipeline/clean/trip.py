@@ -92,7 +92,9 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
             )
         )
 
-    v_kmh, v_repaired, ev = speed.repair_speed(_col("speed_kmh"), t_s, period)
+    v_in, ev_sign = speed.flip_inverted_sign(_col("speed_kmh"))
+    events += [ev_sign] if ev_sign else []
+    v_kmh, v_repaired, ev = speed.repair_speed(v_in, t_s, period)
     events += ev
     v_mps, ev, fc_hz = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz)
     events.append(ev)
@@ -106,6 +108,8 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
     events += ev
     alt, alt_repaired, ev = gps.clean_altitude(_col("altitude_m"), period)
     events += ev
+    if (why := speed.dead_speed_reason(v_mps, dt_s, lat, lon, t_s)) is not None:
+        raise TripRejected("speed_unusable", why)
 
     u, i = _col("battery_voltage_v"), _col("battery_current_a")
     soc_in, ev = battery.soc_as_percent(_col("soc_pct"))

@@ -26,6 +26,12 @@ from pipeline.derive.kinematics import (
 from pipeline.derive.style import style_metrics
 from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
 
+MPH_KMH = 1.609344
+"""km/h per mph."""
+MPH_TOLERANCE = 0.015
+"""A GPS-to-speed distance ratio within this of ``MPH_KMH`` is a speed logged in mph: tyre errors
+stay within a few %, and the GPS check reads exact speeds within 0.6 % of 1."""
+
 
 @dataclass(frozen=True)
 class DerivedTrip:
@@ -36,6 +42,7 @@ class DerivedTrip:
     gps_chord_m: float = 0.0  # the GPS check's windows (gps_speed_windows), measured with the speed as logged:
     gps_travel_m: float = 0.0  # pooled per vehicle by the models (pipeline.models.speed_scale)
     gps_windows: int = 0
+    battery_set_aside: bool = False  # the speed cannot be trusted: the trip is not to be fitted on (see derive_trip)
 
 
 def _float_nan(col: pl.Series) -> np.ndarray:
@@ -64,16 +71,34 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     )
     scale = chord_m / travel_m if n_windows else float("nan")
     applied = 1.0
+    set_aside = False
     enough = n_windows >= SPEED_SCALE_MIN_WINDOWS
-    if enough and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
-        # no tyre is that far off: a unit (mph as km/h) or a sensor fault, which the speed rules
-        # above have already been applied to; said, not silently rescaled
+    if enough and abs(scale / MPH_KMH - 1.0) <= MPH_TOLERANCE:
+        # the unit, caught over the whole trip: every speed was logged in miles per hour
+        frame = with_series(frame, speed_mps=frame["speed_mps"] * MPH_KMH, speed_kmh=frame["speed_kmh"] * MPH_KMH, accel_mps2=frame["accel_mps2"] * MPH_KMH)
+        v = frame["speed_mps"].to_numpy()
+        applied = MPH_KMH
+        events.append(
+            CleaningEvent(
+                "speed_unit_mph", "repaired", frame.height,
+                f"GPS travels {scale:.3f} times the distance the speed signal says over {n_windows} straight windows: "
+                f"speed logged in mph, not km/h; converted (x {MPH_KMH}; speed_raw_kmh keeps the values as logged)",
+            )
+        )
+    elif enough and abs(scale - 1.0) > SPEED_SCALE_MAX_CORRECTION:
+        # no tyre is that far off: a sensor fault (or a unit other than mph), which the speed rules
+        # above have already been applied to; said, not silently rescaled, and not fitted on:
+        # one such trip took its vehicle's other trips from 0.2 % to 10 % held-out error
+        set_aside = bool(frame["battery_current_a"].is_not_null().any())
         events.append(
             CleaningEvent(
                 "speed_scale_implausible", "flagged", frame.height,
-                f"GPS travels {scale:.3f} times the distance the speed signal says over {n_windows} straight windows; speed kept as logged",
+                f"GPS travels {scale:.3f} times the distance the speed signal says over {n_windows} straight windows; speed kept as logged"
+                + ("; the trip's battery data is set aside (a trip without battery data: every model predicts it, none is fitted on it)" if set_aside else ""),
             )
         )
+        if set_aside:
+            frame = with_series(frame, battery_voltage_v=pl.Series([None] * frame.height, dtype=pl.Float64), battery_current_a=pl.Series([None] * frame.height, dtype=pl.Float64))
     elif enough and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
         # speed, acceleration and so distance and grade follow the tyre radius the logger assumed:
         # all are put on GPS distance (speed_raw_kmh keeps what the log said)
@@ -105,7 +130,7 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
         grade_pct=pl.Series(g.grade_pct),
         battery_power_w=frame["battery_voltage_v"] * frame["battery_current_a"],
     )
-    return DerivedTrip(out, g, events, applied, chord_m, travel_m, n_windows)
+    return DerivedTrip(out, g, events, applied, chord_m, travel_m, n_windows, set_aside)
 
 
 def _share_by_distance(frame: pl.DataFrame, column: str, levels: tuple[str, ...], step_m: np.ndarray) -> dict[str, float | None]:

@@ -74,7 +74,7 @@ def process_trip(vehicle_id: str, trip_id: str, rows: pl.DataFrame, known_hash: 
             vehicle_id, trip_id, content_hash, n_in, None, None, events, status="rejected", reject_rule=exc.rule, reject_reason=exc.reason
         )
     derived = derive_trip(cleaned.frame)
-    summary = summarise_trip(derived, cleaned.has_battery_data, cleaned.sample_rate_hz)
+    summary = summarise_trip(derived, cleaned.has_battery_data and not derived.battery_set_aside, cleaned.sample_rate_hz)
     summary["n_rows_in"] = n_in
     return ProcessedTrip(
         vehicle_id,

@@ -194,7 +194,7 @@ def test_a_current_stuck_at_zero_while_driving_drops_the_trips_battery_data():
     (event,) = [e for e in cleaned.events if e.rule == "battery_current_stuck"]
     assert event.action == "nulled" and "within 0 A (0 A)" in event.detail, event.detail
     # a standing car's current may sit still: a parked trip keeps its data
-    parked = clean_trip(trip.with_columns(speed_kmh=pl.lit(0.0), battery_current_a=pl.lit(-3.0)))
+    parked = clean_trip(trip.with_columns(speed_kmh=pl.lit(0.0), battery_current_a=pl.lit(-3.0), latitude_deg=pl.lit(48.1)))
     assert parked.has_battery_data and "battery_current_stuck" not in by_rule(parked.events)
 
 
@@ -349,3 +349,33 @@ def test_a_sag_is_kept_with_the_current_sign_reversed_too():
     cleaned = clean_trip(trip.with_columns(battery_voltage_v=pl.Series(u), battery_current_a=pl.Series(-i)))
     assert by_rule(cleaned.events).get("battery_outlier") == 1, cleaned.events
     assert cleaned.frame["battery_voltage_v"][40] == pytest.approx(u[40])
+
+
+def test_a_speed_logged_with_its_sign_inverted_is_made_positive():
+    """A trial's inverted speed channel was "repaired" sample by sample into 0 km/h (nothing valid
+    to interpolate from): a 15.6 km trip stored at 0 km and trained on."""
+    trip = make_trip()
+    cleaned = clean_trip(trip.with_columns(speed_kmh=-pl.col("speed_kmh")))
+    ev = by_rule(cleaned.events)
+    assert ev["speed_sign_flipped"] == 600 and "speed_invalid" not in ev
+    reference = clean_trip(trip).frame
+    assert (cleaned.frame["speed_mps"] * cleaned.frame["dt_s"]).sum() == pytest.approx((reference["speed_mps"] * reference["dt_s"]).sum(), rel=1e-9)
+
+
+def test_a_dead_speed_channel_on_a_trip_the_gps_sees_driven_is_rejected_by_name():
+    trip = make_trip(900)
+    gps_km = (trip["latitude_deg"][-1] - trip["latitude_deg"][0]) * 111.195  # the factory drives due north
+    with pytest.raises(TripRejected) as err:
+        clean_trip(trip.with_columns(speed_kmh=pl.lit(0.0)))
+    assert err.value.rule == "speed_unusable" and f"GPS positions travel {gps_km:.1f} km" in err.value.reason, err.value.reason
+
+
+def test_a_parked_trip_with_gps_noise_keeps_its_zero_speed():
+    """Standing an hour with the heater on: 3 m of GPS noise is no travel."""
+    n = 3600
+    rng = np.random.default_rng(1)
+    parked = make_trip(
+        n, speed_kmh=np.zeros(n), latitude_deg=48.1 + rng.normal(0, 3, n) / 111_000, longitude_deg=11.5 + rng.normal(0, 3, n) / 74_000,
+    )
+    cleaned = clean_trip(parked)
+    assert "speed_sign_flipped" not in by_rule(cleaned.events) and cleaned.frame.height == n

@@ -376,7 +376,9 @@ def test_a_speed_signal_off_against_gps_is_rescaled_and_said(tmp_path):
 
 def test_frozen_gps_or_a_speed_in_mph_is_not_read_as_a_tyre_radius(tmp_path):
     """A receiver repeating its fix for 25 s, or a logger with no fix for the first 8 s, made an
-    exact speed look 1-2 % off (a review); a speed logged in mph is said, not rescaled."""
+    exact speed look 1-2 % off (a review). A speed logged in mph is converted, said as a unit, not a
+    tyre; a speed off by a factor no unit explains is said, kept as logged, and the trip is not
+    fitted on (a trial's trip flagged so still took its vehicle's held-out error 0.2 % -> 10 %)."""
     root = tmp_path / "logs"
     root.mkdir()
     frozen = make_trip(600, vehicle_id="v1", trip_id="frozen", seed=1)
@@ -388,11 +390,19 @@ def test_frozen_gps_or_a_speed_in_mph_is_not_read_as_a_tyre_radius(tmp_path):
     lat[:8] = np.nan
     late.with_columns(latitude_deg=pl.Series(lat)).write_parquet(root / "late.parquet")
     make_trip(900, vehicle_id="v2", trip_id="mph", seed=1).with_columns(pl.col("speed_kmh") / 1.609344).write_parquet(root / "mph.parquet")
+    make_trip(900, vehicle_id="v2", trip_id="half", seed=1).with_columns(pl.col("speed_kmh") / 2).write_parquet(root / "half.parquet")
+    make_trip(900, vehicle_id="v2", trip_id="exact", seed=1).write_parquet(root / "exact.parquet")
     db = tmp_path / "f.duckdb"
     run.ingest(root, db, progress=False)
-    rules = q(db, "select trip_id, rule from cleaning_events where rule like 'speed_scale%' order by trip_id")
-    assert rules == [("mph", "speed_scale_implausible")], rules
-    assert q(db, "select round(max_speed_kmh) from trips where trip_id = 'mph'")[0][0] < 60  # kept as logged
+    rules = q(db, "select trip_id, rule, detail from cleaning_events where rule like 'speed_scale%' or rule like 'speed_unit%' order by trip_id")
+    assert [r[:2] for r in rules] == [("half", "speed_scale_implausible"), ("mph", "speed_unit_mph")], rules
+    assert "battery data is set aside" in rules[0][2]
+    trips = {t: (km, batt, e) for t, km, batt, e in q(db, "select trip_id, distance_km, has_battery_data, energy_kwh_measured from trips where vehicle_id = 'v2'")}
+    assert trips["mph"][0] == pytest.approx(trips["exact"][0], rel=0.003) and trips["mph"][1] and trips["mph"][2] == pytest.approx(trips["exact"][2], rel=1e-9)
+    assert trips["half"][0] == pytest.approx(trips["exact"][0] / 2, rel=0.01)  # kept as logged
+    assert trips["half"][1] is False and trips["half"][2] is None  # set aside: never fitted on
+    n_batt = q(db, "select count(battery_current_a) from samples where trip_id = 'half'")[0][0]
+    assert n_batt == 0
 
 
 def test_a_trip_renamed_or_cut_out_of_its_file_is_removed_and_named(tmp_path):
