@@ -179,7 +179,9 @@ def _ragged_rows(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
         return empty
     if b'"' in data:
         lines = data.split(b"\n")
-        counts = np.array([len(_csv_fields(ln)) if ln.strip(b"\r") else -1 for ln in lines], np.int64)
+        fields = [_csv_fields(ln) if ln.strip(b"\r") else None for ln in lines]
+        counts = np.array([len(f) if f is not None else -1 for f in fields], np.int64)
+        trailing = np.array([f is not None and len(f) > 1 and f[-1] == "" for f in fields], bool)
     else:
         buf = np.frombuffer(data, np.uint8)
         nl = np.flatnonzero(buf == ord("\n"))
@@ -187,14 +189,24 @@ def _ragged_rows(data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
         starts = np.r_[0, nl + 1]
         commas = np.flatnonzero(buf == ord(","))
         counts = np.searchsorted(commas, ends) - np.searchsorted(commas, starts) + 1
-        blank = (ends - starts) - (np.take(buf, np.clip(ends - 1, 0, buf.size - 1)) == ord("\r")) * (ends > starts) <= 0
+        has_cr = (np.take(buf, np.clip(ends - 1, 0, buf.size - 1)) == ord("\r")) & (ends > starts)
+        blank = (ends - starts) - has_cr <= 0
         counts = np.where(blank, -1, counts)
+        last = np.clip(ends - 1 - has_cr, 0, buf.size - 1)
+        trailing = (ends - starts - has_cr > 0) & (np.take(buf, last) == ord(","))
     if counts.size and data.endswith(b"\n"):
-        counts = counts[:-1]  # after the final newline there is no line
+        counts, trailing = counts[:-1], trailing[:-1]  # after the final newline there is no line
     if counts.size < 2:
         return empty
     header, rows = int(counts[0]), counts[1:]
-    bad = np.flatnonzero((rows != header) & (rows >= 0))
+    # a logger that ends every data line with a comma: one empty field more than the header
+    # names, which the reader cuts; every such file had been quarantined as "empty_file: no data
+    # rows". Only as the file's convention (every data line so): one such line among others is a
+    # row with a stray comma, whose values cannot be placed.
+    lines = rows >= 0
+    if lines.any() and ((rows[lines] == header + 1) & trailing[1:][lines]).all():
+        return header, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    bad = np.flatnonzero((rows != header) & lines)
     return header, bad, rows[bad]
 
 
@@ -232,28 +244,29 @@ def _read_raw(path: Path) -> tuple[pl.DataFrame, tuple[list[str], list[str]] | N
         raise QuarantineError(path, "file_unreadable", f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
 
-def _parse_timestamp(col: pl.Series) -> tuple[pl.Series, int]:
-    """Parse ISO-8601 timestamps to UTC; returns (parsed, n assumed UTC).
+def _parse_timestamp(col: pl.Series) -> tuple[pl.Series, pl.Series | None]:
+    """Parse ISO-8601 timestamps to UTC; returns (parsed, rows assumed UTC or None).
 
     Timestamps with an offset are converted to UTC. Ones without an offset
-    are taken as UTC (the contract says UTC) and counted, so the report says
-    that an assumption was made.
+    are taken as UTC (the contract says UTC) and marked, so the report says,
+    for the trips and rows concerned, that an assumption was made.
     """
     if col.dtype == pl.Datetime:
         if col.dtype.time_zone is None:
-            return col.dt.replace_time_zone("UTC").dt.cast_time_unit("us"), int(col.is_not_null().sum())
-        return col.dt.convert_time_zone("UTC").dt.cast_time_unit("us"), 0
+            return col.dt.replace_time_zone("UTC").dt.cast_time_unit("us"), col.is_not_null()
+        return col.dt.convert_time_zone("UTC").dt.cast_time_unit("us"), None
     if col.dtype == pl.Null:
-        return pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC")), 0
+        return pl.Series("timestamp", [None] * col.len(), dtype=pl.Datetime("us", "UTC")), None
     col = _as_text(col).str.strip_chars()
     aware = _first_parse(col, ISO_FORMATS_AWARE, aware=True)
     if aware.null_count() == col.null_count():  # aware is null only where col is (see _first_parse)
-        return aware.alias("timestamp"), 0  # every value had an offset: none is read as naive
+        return aware.alias("timestamp"), None  # every value had an offset: none is read as naive
     naive = _first_parse(col, ISO_FORMATS_NAIVE, aware=False)
     use_naive = aware.is_null() & naive.is_not_null()
-    n_naive = int(use_naive.sum())
+    if not use_naive.any():
+        return aware.alias("timestamp"), None
     out = pl.select(pl.when(use_naive).then(naive).otherwise(aware)).to_series()
-    return out.alias("timestamp"), n_naive
+    return out.alias("timestamp"), use_naive
 
 
 def _first_parse(col: pl.Series, formats: tuple[str, ...], aware: bool) -> pl.Series:
@@ -507,7 +520,7 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
             f"extra_column_renamed: {', '.join(renamed)} {'is' if len(renamed) == 1 else 'are'} evpipe's own (derived or partition) column names; "
             f"the file's kept as {', '.join(renamed.values())}"
         )
-    ts, n_naive = _parse_timestamp(raw["timestamp"])
+    ts, naive = _parse_timestamp(raw["timestamp"])
     outside = (ts < TIMESTAMP_MIN) | (ts >= TIMESTAMP_MAX)
     ts_out_of_range = (ts.is_not_null() & outside) if ts.null_count() else outside
     any_out_of_range = bool(ts_out_of_range.any())
@@ -563,8 +576,9 @@ def to_contract(raw: pl.DataFrame, path: Path) -> tuple[pl.DataFrame, RowRejects
         example = text.filter(bad).head(1).to_list()
         rejects.details[f"{rule}:{name}"] = f"{name} value {example[0]!r} is not valid" if example else name
 
-    if n_naive:
-        for v, t, k in keys.group_by("v", "t", maintain_order=True).len().iter_rows():
+    if naive is not None:
+        # the rows without an offset, by their trip (a file's other trips, with offsets, are not flagged)
+        for v, t, k in _count_by_trip(keys, naive):
             rejects.nulled[(v, t, "timestamp_naive_assumed_utc")] += k
         rejects.details["timestamp_naive_assumed_utc"] = "timestamps without offset taken as UTC"
 
@@ -614,7 +628,18 @@ def read_file(path: Path) -> tuple[pl.DataFrame, RowRejects]:
         bad = raw[_RAGGED] > 0
         dropped_ragged = raw.filter(bad)
         raw = raw.filter(~bad).drop(_RAGGED)
-    frame, rejects = to_contract(raw, path)
+    try:
+        frame, rejects = to_contract(raw, path)
+    except QuarantineError as exc:
+        if exc.rule != "empty_file" or dropped_ragged is None:
+            raise
+        # every row was dropped for its field count: "no data rows" sent a trial looking for the wrong thing
+        counts = sorted(set(dropped_ragged[_RAGGED].to_list()))
+        hint = " (a value with an unquoted comma in it, such as a decimal comma?)" if counts == [ragged[0] + 1] else ""
+        raise QuarantineError(
+            path, "no_usable_rows",
+            f"every one of the {dropped_ragged.height} data rows has {' or '.join(map(str, counts))} fields where the header has {ragged[0]}{hint}",
+        ) from exc  # fmt: skip
     rejects.notes += notes
     if dropped_ragged is not None and dropped_ragged.height:
         cols = [c.strip().lower() for c in dropped_ragged.columns]

@@ -323,3 +323,41 @@ def test_iso_timestamps_without_offset_are_counted_as_assumed_utc(tmp_path):
     assert got == [(BASE["trip_id"][0], 60)], got
     (start,) = q(db, "select start_time from trips where trip_id = 't2'")[0]
     assert start == BASE["timestamp"][0] - dt.timedelta(hours=1)
+
+
+def test_assumed_utc_is_counted_on_the_rows_and_trips_without_an_offset(tmp_path):
+    """A file of two trips, one with offsets and one without, flagged both at their full row
+    counts; a trip half naive was counted whole."""
+    aware = BASE.with_columns(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3fZ"), trip_id=pl.lit("aware"))
+    naive = BASE.with_columns(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3f"), trip_id=pl.lit("naive"))
+    half = BASE.with_columns(
+        pl.when(pl.int_range(pl.len()) < 20)
+        .then(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3f"))
+        .otherwise(pl.col("timestamp").dt.strftime("%Y-%m-%dT%H:%M:%S%.3fZ"))
+        .alias("timestamp"),
+        trip_id=pl.lit("half"),
+    )
+    s, db = _ingest(tmp_path, {"mixed.csv": csv_bytes(pl.concat([aware, naive, half]))})
+    got = q(db, "select trip_id, n_samples from cleaning_events where rule = 'timestamp_naive_assumed_utc' order by trip_id")
+    assert got == [("half", 20), ("naive", 60)], got
+
+
+@pytest.mark.parametrize("crlf", [False, True])
+def test_a_comma_ending_every_data_line_is_no_extra_field(tmp_path, crlf):
+    """A logger ending each data line (not the header) with a comma had every file quarantined as
+    "empty_file: no data rows"."""
+    lines = GOOD_CSV.decode().rstrip("\n").split("\n")
+    text = "\n".join([lines[0]] + [ln + "," for ln in lines[1:]]) + "\n"
+    s, db = _ingest(tmp_path, {"trailing.csv": text.replace("\n", "\r\n").encode() if crlf else text.encode()})
+    assert (s.files_quarantined, s.rows_stored, s.rows_rejected) == (0, 60, 0)
+
+
+def test_a_file_whose_every_row_has_one_field_too_many_says_so(tmp_path):
+    """A decimal comma in every timestamp (08:00:00,100Z) was quarantined as "empty_file"."""
+    last = BASE.columns[-1]
+    text = csv_bytes(BASE.with_columns(pl.lit("1").alias(last))).decode().replace(".000Z", ",000Z")
+    assert text.count(",000Z") == 60
+    assert not text.split("\n")[1].endswith(",")  # (a row ending with an empty value would read as a logger's trailing comma)
+    s, db = _ingest(tmp_path, {"decimal_comma.csv": text.encode()})
+    (rule, reason), = q(db, "select rule, reason from quarantine")
+    assert rule == "no_usable_rows" and "every one of the 60 data rows has 20 fields where the header has 19" in reason and "decimal comma" in reason, reason
