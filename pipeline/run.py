@@ -84,6 +84,8 @@ class RunSummary:
     files_still_quarantined: int = 0  # unchanged since an earlier run quarantined them
     files_removed: int = 0  # read by an earlier run, gone from the folder now
     files_unread: int = 0  # with no log found: files in the folder that no reader of this --source reads
+    trips_in_two_files: int = 0  # trips two files of this run held with other content: one version kept
+    rows_superseded: int = 0  # stored by this run from an earlier file, then replaced by a later file's version
     messages: list[str] = field(default_factory=list)
     off_rate_trips: list[tuple[str, float]] = field(default_factory=list)  # (trip key, Hz) outside the contract's rates
 
@@ -93,7 +95,9 @@ class RunSummary:
         # must not see it vanish after the first run
         if self.files_seen == 0 and self.files_unread:
             return EXIT_FAILED  # files are there but none is read: a misconfigured job, which cron must hear of
-        return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected or self.files_still_quarantined) else EXIT_OK
+        # a trip in two files breaks the contract and loses one file's rows: partial, not ok
+        partial = self.files_quarantined or self.trips_rejected or self.files_still_quarantined or self.trips_in_two_files
+        return EXIT_PARTIAL if partial else EXIT_OK
 
     def add(self, fr: FileResult) -> None:
         self.rows_in += fr.rows_in
@@ -385,7 +389,7 @@ def ingest(
             tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
 
         pending_samples = 0
-        stored_by: dict[tuple[str, str], str] = {}  # trip -> file of this run that stored it
+        stored_by: dict[tuple[str, str], tuple[str, int]] = {}  # trip -> (file of this run that stored it, samples stored)
         reread: dict[str, set[tuple[str, str]]] = {}  # file read this run -> the trips it holds now
         seen: set[tuple[str, str]] = set()  # every trip a file of this run holds, however it fared
         executor = executor.resolved(len(tasks))
@@ -399,12 +403,17 @@ def ingest(
                 # the contract keeps a trip in one file: two files of one run with different
                 # content for it leave only the later one, which must not pass unremarked
                 if t.status in ("new", "replaced"):
-                    other = stored_by.get((t.vehicle_id, t.trip_id))
+                    other, n_other = stored_by.get((t.vehicle_id, t.trip_id), (None, 0))
                     if other is not None and other != task.path:
-                        note = f"trip_in_two_files: {t.vehicle_id}/{t.trip_id} also in {other} with other content; this file's version is kept"
+                        note = (
+                            f"trip_in_two_files: {t.vehicle_id}/{t.trip_id} also in {other} with other content; this file's version "
+                            f"({t.n_samples} samples) is kept, that file's {n_other} replaced (the contract keeps a trip in one file)"
+                        )
                         fr.message = f"{fr.message}; {note}" if fr.message else note
                         log.warning("%s", f"{task.path}: {note}")
-                    stored_by[(t.vehicle_id, t.trip_id)] = task.path
+                        summary.trips_in_two_files += 1
+                        summary.rows_superseded += n_other
+                    stored_by[(t.vehicle_id, t.trip_id)] = (task.path, t.n_samples)
             summary.add(fr)
             held = {(t.vehicle_id, t.trip_id) for t in fr.trips} | {(q["vehicle_id"], q["trip_id"]) for q in fr.quarantine if q["trip_id"] is not None}
             seen |= held
@@ -473,6 +482,11 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
         f"  trips   {s.trips_new} new, {s.trips_replaced} replaced, {s.trips_unchanged} unchanged, {s.trips_rejected} rejected",
         f"  samples {s.rows_in} rows read: {s.rows_stored} stored, {s.rows_unchanged} already stored, {s.rows_rejected} rejected; {s.samples_repaired} repaired",
     ]
+    if s.trips_in_two_files:
+        lines.append(
+            f"  split   {_n(s.trips_in_two_files, 'trip')} in two files of this run with other content: the later file's version kept, "
+            f"{s.rows_superseded} samples stored from the earlier one replaced (see trip_in_two_files in ingested_files.message)"
+        )
     if s.files_removed:
         lines.append(f"  removed {_n(s.files_removed, 'file')} read by an earlier run {'is' if s.files_removed == 1 else 'are'} no longer in the folder (their trips stay; source_files marks {'it' if s.files_removed == 1 else 'them'} removed)")
     if s.files_still_quarantined:

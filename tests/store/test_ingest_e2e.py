@@ -335,6 +335,11 @@ def test_one_trip_in_two_files_of_a_run_is_reported(tmp_path):
     msgs = dict(q(db, "select regexp_extract(source_file, '[^/]+$'), message from ingested_files"))
     assert "trip_in_two_files: v0/t0 also in" in msgs["b.parquet"] and "a.parquet" in msgs["b.parquet"]
     assert q(db, "select regexp_extract(source_file, '[^/]+$') from trips") == [("b.parquet",)]
+    # a trial's trip split in two files lost one file's rows under "12181 rows read: 12181 stored",
+    # status ok, exit 0: the run is partial, and the summary says how many samples were replaced
+    assert (s.trips_in_two_files, s.rows_superseded, s.exit_code) == (1, 300, run.EXIT_PARTIAL)
+    assert q(db, "select status from ingestion_runs") == [("partial",)]
+    assert "300 samples stored from the earlier one replaced" in run.format_summary(s, db)
 
 
 def test_a_trip_logged_below_1_hz_is_stored_and_named_in_the_summary(tmp_path):
