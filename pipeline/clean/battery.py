@@ -108,6 +108,10 @@ def current_stuck(current_a: np.ndarray, speed_mps: np.ndarray) -> CleaningEvent
     )
 
 
+SOC_FRACTION_SHARE = 0.98
+"""Share of a trip's SOC samples within 0-1 that makes the trip's SOC a fraction."""
+
+
 def soc_as_percent(soc_pct: np.ndarray) -> tuple[np.ndarray, list[CleaningEvent]]:
     """SOC logged as a fraction (0-1 over the whole trip) scaled to percent, with an event.
 
@@ -117,10 +121,16 @@ def soc_as_percent(soc_pct: np.ndarray) -> tuple[np.ndarray, list[CleaningEvent]
     """
     soc = np.asarray(soc_pct, float)
     good = np.isfinite(soc)
-    if good.sum() < 10 or soc[good].min() < 0.0 or soc[good].max() > 1.0:
+    if good.sum() < 10:
         return soc, []
+    within = (soc[good] >= 0.0) & (soc[good] <= 1.0)
+    # nearly every sample, not every one: a single glitch (0.545, 55.0, 0.545) kept a trial's trip at
+    # 0.5 % SOC; scaled with the rest, the glitch is out of range and nulled by clean_soc
+    if within.mean() < SOC_FRACTION_SHARE:
+        return soc, []
+    lo, hi = np.quantile(soc[good][within], [0.0, 1.0])
     return soc * 100.0, [
-        CleaningEvent("soc_fraction_scaled", "repaired", int(good.sum()), f"SOC between {soc[good].min():.3g} and {soc[good].max():.3g} over the whole trip: a fraction, scaled to percent")
+        CleaningEvent("soc_fraction_scaled", "repaired", int(good.sum()), f"SOC between {lo:.3g} and {hi:.3g} on {100 * within.mean():.0f} % of the trip: a fraction, scaled to percent")
     ]
 
 
@@ -231,14 +241,39 @@ def clean_soc(soc_pct, current_a, dt_s) -> tuple[np.ndarray, list[CleaningEvent]
     return soc, events
 
 
+AMBIENT_MEDIAN_MAX_C = 50.0
+"""A trip's median ambient temperature above this is no air temperature in degC (the hottest
+ever recorded is 56.7): a sensor in degF (from 50 degF = 10 degC on) or not an ambient sensor."""
+
+
 def clean_temperature(temp_c, t_s) -> tuple[np.ndarray, list[CleaningEvent]]:
-    """Null ambient temperatures outside -60..60 degC and interpolate them."""
+    """Null ambient temperatures outside -60..60 degC and interpolate them; a trip in another unit nulled whole.
+
+    A trial's trip logged in degF was partly "repaired" sample by sample (the values above 60
+    interpolated from the other degF values, the trip stored at 58.7 degC), or reported
+    "interpolated" where nothing was left to interpolate from.
+    """
     x = np.asarray(temp_c, float).copy()
-    bad = np.isfinite(x) & ((x < -60) | (x > 60))
+    finite = np.isfinite(x)
+    if finite.sum() >= 10 and (median := float(np.median(x[finite]))) > AMBIENT_MEDIAN_MAX_C:
+        hint = f" (in degF? ({median:.0f} - 32) / 1.8 = {(median - 32) / 1.8:.0f} degC)" if median < 140 else ""
+        return np.full_like(x, np.nan), [
+            CleaningEvent(
+                "ambient_temp_implausible", "nulled", int(finite.sum()),
+                f"median ambient temperature {median:.1f} over the trip: not degC{hint}; the trip's temperature left unknown",
+            )
+        ]  # fmt: skip
+    bad = finite & ((x < -60) | (x > 60))
     events = []
     if bad.any():
         x[bad] = np.nan
-        events.append(CleaningEvent("ambient_temp_out_of_range", "repaired", int(bad.sum()), "ambient temperature outside -60..60 degC; interpolated"))
+        left = np.isfinite(x).any()
+        events.append(
+            CleaningEvent(
+                "ambient_temp_out_of_range", "repaired" if left else "nulled", int(bad.sum()),
+                "ambient temperature outside -60..60 degC; " + ("interpolated" if left else "no value left to interpolate from"),
+            )
+        )  # fmt: skip
     if np.isfinite(x).any():
         x, _ = interpolate_nans(x, t_s)
     return x, events

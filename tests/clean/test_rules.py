@@ -379,3 +379,30 @@ def test_a_parked_trip_with_gps_noise_keeps_its_zero_speed():
     )
     cleaned = clean_trip(parked)
     assert "speed_sign_flipped" not in by_rule(cleaned.events) and cleaned.frame.height == n
+
+
+def test_one_soc_glitch_does_not_keep_a_fraction_from_being_scaled():
+    """0.545, 55.0, 0.545: the trip was stored at 0.5 % SOC, no rule spoke."""
+    soc = (make_trip()["soc_pct"] / 100.0).to_numpy().copy()
+    soc[400] = 55.0
+    cleaned = clean_trip(make_trip(soc_pct=soc))
+    ev = by_rule(cleaned.events)
+    assert ev["soc_fraction_scaled"] == 600 and ev["soc_out_of_range"] == 1
+    out = cleaned.frame["soc_pct"].to_numpy()
+    assert 70 < np.nanmin(out) and np.nanmax(out) <= 80.0 and np.isnan(out[400])
+
+
+@pytest.mark.parametrize("fahrenheit", [56.0, 59.0, 77.0])
+def test_a_trip_logged_in_fahrenheit_is_left_without_a_temperature_not_repaired(fahrenheit):
+    """56 degF was stored as 55.9 degC; 59 degF +- 1 had its samples above 60 "interpolated" from the
+    others (58.7 degC); 77 degF was reported interpolated and stored null."""
+    rng = np.random.default_rng(0)
+    cleaned = clean_trip(make_trip(ambient_temp_c=fahrenheit + rng.uniform(-1, 1, 600)))
+    (event,) = [e for e in cleaned.events if e.rule.startswith("ambient_temp")]
+    assert (event.rule, event.action) == ("ambient_temp_implausible", "nulled") and "in degF?" in event.detail
+    assert cleaned.frame["ambient_temp_c"].null_count() == 600
+    # a hot day's few sensor glitches are still glitches
+    hot = np.full(600, 38.0)
+    hot[[5, 6]] = 85.0
+    ev = by_rule(clean_trip(make_trip(ambient_temp_c=hot)).events)
+    assert ev == {**ev, "ambient_temp_out_of_range": 2} and "ambient_temp_implausible" not in ev
