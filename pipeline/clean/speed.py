@@ -293,7 +293,10 @@ def gps_travel_m(lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> f
     a, b = ends[:-1], ends[1:]
     # haversine on a 6371 km sphere
     h = np.sin((lat[b] - lat[a]) / 2) ** 2 + np.cos(lat[a]) * np.cos(lat[b]) * np.sin((lon[b] - lon[a]) / 2) ** 2
-    return float(np.sum(2 * 6_371_000.0 * np.arcsin(np.sqrt(np.clip(h, 0, 1)))))
+    chord = 2 * 6_371_000.0 * np.arcsin(np.sqrt(np.clip(h, 0, 1)))
+    # a fix that jumps faster than any car (multipath, a corrupt column) travels nothing
+    possible = chord <= MAX_SPEED_KMH / 3.6 * np.maximum(t[b] - t[a], 1e-9)
+    return float(np.sum(chord[possible]))
 
 
 def dead_speed_reason(v_mps: np.ndarray, dt_s: np.ndarray, lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> str | None:

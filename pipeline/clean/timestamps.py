@@ -2,8 +2,12 @@
 
 Policy (documented in the README):
 
-- Rows are sorted by timestamp; the count of rows that arrived out of order
-  is reported (``timestamp_unsorted``).
+- Rows are sorted by timestamp; the count of rows that arrived after a later
+  one is reported (``timestamp_unsorted``). A clock stepped back (the rows
+  after the step repeat instants already logged, a few ms off them) is no
+  late delivery: those rows keep the file's order and are re-timed forward by
+  the step (``timestamp_clock_step``), since sorted they would zig-zag
+  between two stretches of driving.
 - Exact duplicate rows are dropped; rows that repeat a timestamp with other
   values keep the first (``timestamp_duplicate``): two readings for one
   instant cannot both be right, and the first is the one the logger wrote.
@@ -27,15 +31,71 @@ GAP_MIN_S = 5.0
 GAP_PERIODS = 5.0
 
 
+CLOCK_STEP_OVERLAP = 0.5
+"""A backward step whose rows land, sorted, within half a sample period of rows already there on
+more than this share of them is the logger's clock stepped back, not rows delivered late."""
+
+
+CLOCK_STEPS_MAX = 10
+
+
+def clock_steps_back(ts_us: np.ndarray) -> list[tuple[int, int]]:
+    """(file row, microseconds) of each backward step of the clock, in file order.
+
+    Late rows (a block written after later ones) fill a hole in the time line when sorted; rows
+    after a clock stepped back (an NTP correction) repeat instants already logged, and sorted
+    they zig-zag between two stretches of driving a few ms apart (a trial's 30 s step: speeds
+    70.6, 74.1, 73.7, 70.6, ... km/h at .786/.790/.755/.782 s).
+    """
+    d = np.diff(ts_us)
+    backward = np.flatnonzero(d < 0) + 1
+    if not backward.size or backward.size > CLOCK_STEPS_MAX:
+        return []  # many backward steps are rows shuffled, not a clock stepped
+    pos = d[d > 0]
+    if not pos.size:
+        return []
+    period = float(np.median(pos))
+    steps = []
+    for k in backward:
+        end = k + 1
+        while end < ts_us.size and ts_us[end] > ts_us[end - 1]:
+            end += 1
+        before = np.sort(ts_us[:k])
+        block = ts_us[k:end]
+        at = np.clip(np.searchsorted(before, block), 1, before.size - 1)
+        nearest = np.minimum(np.abs(block - before[at - 1]), np.abs(before[np.minimum(at, before.size - 1)] - block))
+        inside = block <= before[-1]
+        # rows on exactly an instant already logged are repeats (timestamp_duplicate), not a clock
+        near = (nearest[inside] < 0.5 * period) & (nearest[inside] > 0)
+        if inside.sum() >= 3 and near.mean() > CLOCK_STEP_OVERLAP:
+            steps.append((int(k), int(ts_us[k - 1] - ts_us[k] + period)))
+    return steps
+
+
 def sort_and_deduplicate(trip: pl.DataFrame) -> tuple[pl.DataFrame, list[CleaningEvent]]:
     """Sort by timestamp and drop duplicated samples. Needs ``timestamp``."""
     events: list[CleaningEvent] = []
     ts = epoch_us(trip["timestamp"]).to_numpy()
-    n_unsorted = int((np.diff(ts) < 0).sum()) if ts.size > 1 else 0
+    if trip["timestamp"].null_count() == 0 and (steps := clock_steps_back(ts)):
+        # the file's order is the time order: the rows after each step re-timed onto the line before it
+        shift = np.zeros(ts.size, np.int64)
+        for k, us in steps:
+            shift[k:] += us
+        ts = ts + shift
+        trip = trip.with_columns(pl.Series("timestamp", ts).cast(pl.Datetime("us", "UTC")))
+        what = ", ".join(f"{us / 1e6:.1f} s at data row {k + 1}" for k, us in steps[:3]) + (", ..." if len(steps) > 3 else "")
+        events.append(
+            CleaningEvent(
+                "timestamp_clock_step", "repaired", int(ts.size - steps[0][0]),
+                f"the logger's clock stepped back ({what}; the rows after it repeat instants already logged): kept in the file's order, re-timed forward by the step plus one sample period",
+            )
+        )  # fmt: skip
+    late = ts[1:] < np.maximum.accumulate(ts)[:-1] if ts.size > 1 else np.zeros(0, bool)
+    n_unsorted = int(late.sum())
     if n_unsorted:
         trip = trip.sort("timestamp", maintain_order=True)
         events.append(
-            CleaningEvent("timestamp_unsorted", "repaired", n_unsorted, f"{n_unsorted} rows arrived before an earlier timestamp; trip sorted by time")
+            CleaningEvent("timestamp_unsorted", "repaired", n_unsorted, f"{n_unsorted} rows arrived after a later timestamp; trip sorted by time")
         )
     elif ts.size < 2 or bool((np.diff(ts) > 0).all()):
         return trip, events  # strictly increasing timestamps: no row repeats one, nothing to drop

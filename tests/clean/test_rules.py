@@ -25,7 +25,7 @@ def test_unsorted_rows_are_sorted_and_counted():
     trip = make_trip()
     shuffled = pl.concat([trip[:100], trip[105:110], trip[100:105], trip[110:]])
     cleaned = clean_trip(shuffled)
-    assert by_rule(cleaned.events)["timestamp_unsorted"] == 1  # one backwards step
+    assert by_rule(cleaned.events)["timestamp_unsorted"] == 5  # the rows that came after later ones (it counted the one step back)
     ts = cleaned.frame["timestamp"].dt.epoch("us").to_numpy()
     assert (np.diff(ts) > 0).all()
 
@@ -406,3 +406,27 @@ def test_a_trip_logged_in_fahrenheit_is_left_without_a_temperature_not_repaired(
     hot[[5, 6]] = 85.0
     ev = by_rule(clean_trip(make_trip(ambient_temp_c=hot)).events)
     assert ev == {**ev, "ambient_temp_out_of_range": 2} and "ambient_temp_implausible" not in ev
+
+
+def test_a_block_delivered_late_is_counted_by_its_rows():
+    trip = make_trip(1133)
+    late = pl.concat([trip[:600], trip[630:660], trip[600:630], trip[660:]])
+    cleaned = clean_trip(late)
+    assert by_rule(cleaned.events)["timestamp_unsorted"] == 30 and "timestamp_clock_step" not in by_rule(cleaned.events)
+    assert cleaned.frame["timestamp"].to_list() == trip["timestamp"].to_list()
+
+
+def test_a_clock_stepped_back_is_re_timed_in_file_order_not_interleaved():
+    """A 30 s step back (plus 3 ms, as a real clock's is never whole) at row 600: sorted, rows
+    570-629 alternated between two stretches of driving a few ms apart, and nothing said so."""
+    trip = make_trip(1133)
+    shift = np.where(np.arange(trip.height) >= 600, -30_003_000, 0)
+    stepped = trip.with_columns(pl.col("timestamp") + pl.Series(shift).cast(pl.Duration("us")))
+    cleaned = clean_trip(stepped)
+    ev = {e.rule: e for e in cleaned.events}
+    assert "timestamp_unsorted" not in ev and "timestamp_duplicate" not in ev
+    assert "30.0 s at data row 601" in ev["timestamp_clock_step"].detail
+    f = cleaned.frame
+    assert f.height == trip.height and (np.diff(f["timestamp"].dt.epoch("us").to_numpy()) > 0).all()
+    # the samples in the file's order, so the speed has no zig-zag
+    np.testing.assert_array_equal(f["speed_raw_kmh"].to_numpy()[560:640], clean_trip(trip).frame["speed_raw_kmh"].to_numpy()[560:640])

@@ -19,9 +19,11 @@ NAMED_RULES = {
     "column_wrong_type",
     "duplicate_column",
     "adapter_error",
+    "no_usable_rows",  # every row dropped for its field count
     # row and trip level
     "bad_row",
     "trip_too_short",
+    "speed_unusable",  # a speed covering almost nothing of what GPS travels (pipeline/clean/speed.py)
 }
 
 

@@ -81,7 +81,8 @@ def _overview_request(base: str) -> dict:
     """The overview page's callback request (inputs: all vehicles, no dates), built from the app's own dependency list."""
     with urllib.request.urlopen(base + "/_dash-dependencies", timeout=10) as r:
         deps = json.load(r)
-    dep = next(d for d in deps if any(i["id"] == ids.OVERVIEW_VEHICLE and i["property"] == "value" for i in d["inputs"]))
+    # the callback that draws the KPI cards (another one keeps the filter for the next page)
+    dep = next(d for d in deps if ids.OVERVIEW_KPIS in d["output"] and any(i["id"] == ids.OVERVIEW_VEHICLE and i["property"] == "value" for i in d["inputs"]))
     out = dep["output"]
     if out.startswith(".."):
         outputs = [dict(zip(("id", "property"), o.rsplit(".", 1), strict=True)) for o in out.strip(".").split("...")]

@@ -103,7 +103,7 @@ def _overview_body(base: str, vehicle, start, end) -> bytes:
     """The overview callback's request with the given (malformed) input values."""
     with urllib.request.urlopen(base + "/_dash-dependencies", timeout=30) as r:
         deps = json.load(r)
-    dep = next(d for d in deps if any(i["id"] == ids.OVERVIEW_VEHICLE for i in d["inputs"]))
+    dep = next(d for d in deps if ids.OVERVIEW_KPIS in d["output"] and any(i["id"] == ids.OVERVIEW_VEHICLE for i in d["inputs"]))  # not the filter-keeping one
     outs = [dict(zip(("id", "property"), o.rsplit(".", 1), strict=True)) for o in dep["output"].strip(".").split("...")]
     values = {ids.OVERVIEW_VEHICLE: vehicle, "start_date": start, "end_date": end}
     inputs = [{"id": i["id"], "property": i["property"], "value": values.get(i["id"] if i["id"] == ids.OVERVIEW_VEHICLE else i["property"])} for i in dep["inputs"]]
