@@ -122,6 +122,10 @@ def _environ(name: str, value: str):
             os.environ[name] = old
 
 
+def _identity(x):
+    return x
+
+
 @contextmanager
 def _pool(config: ExecutorConfig, args: tuple):
     if config.kind == "processes":
@@ -151,9 +155,12 @@ def _pool(config: ExecutorConfig, args: tuple):
         )
         client = Client(cluster)
     try:
-        # Large shared arguments (the stored trips' hashes) go to the workers once.
-        # (wrapped in a list: scatter takes a bare dict as a mapping of names to data)
-        shared = [client.scatter([a], broadcast=True)[0] if isinstance(a, dict) else a for a in args]
+        # Large shared arguments (the stored trips' hashes) go to the workers once, as the result
+        # of a task rather than scattered: scattered data on a worker that dies "can't be
+        # recovered", and every task of the run failed with it (a trial killed the one worker
+        # holding it: a raw FutureCancelledError, nothing ingested), while a task's result is
+        # computed again from the spec the scheduler keeps.
+        shared = [client.submit(_identity, a, pure=False) if isinstance(a, dict) else a for a in args]
         yield (lambda fn, task: client.submit(fn, task, *shared, pure=False)), (lambda fut: fut.result())
     finally:
         client.close()

@@ -113,3 +113,33 @@ def test_an_unreachable_scheduler_is_a_message_not_a_traceback(tmp_path):
     )  # fmt: skip
     assert r.returncode == run.EXIT_FAILED
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in r.stderr and "Traceback" not in r.stderr
+
+
+def _size_and_pid(task, hashes):
+    import os
+
+    return task, len(hashes), os.getpid()
+
+
+def test_the_stored_hashes_survive_the_death_of_the_worker_holding_them():
+    """They were scattered: when the one worker holding them died, Dask "can't recover" scattered
+    data, and every task of the run failed with a raw FutureCancelledError (a trial's kill -9)."""
+    import os
+    import signal
+    import time
+
+    from pipeline.parallel import _pool
+
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        hashes = {("v", f"t{i}"): "h" * 16 for i in range(5000)}
+        with _pool(ExecutorConfig("dask", scheduler=cluster.scheduler_address), (hashes,)) as (submit, result):
+            first = result(submit(_size_and_pid, 0))
+            assert first[:2] == (0, 5000)
+            os.kill(first[2], signal.SIGKILL)  # the nanny starts another worker
+            time.sleep(2)
+            again = result(submit(_size_and_pid, 1))
+        assert again[:2] == (1, 5000) and again[2] != first[2]
+    finally:
+        cluster.close()
