@@ -131,18 +131,22 @@ def repair_speed(speed_kmh: np.ndarray, t_s: np.ndarray, period_s: float) -> tup
     return v, repaired, events
 
 
-def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray, CleaningEvent, float | None]:
+def lowpass_speed_mps(
+    speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate_hz: float, update_hz: float | None = None
+) -> tuple[np.ndarray, CleaningEvent, float | None]:
     """Zero-phase Butterworth low-pass of speed per segment [m/s], clipped at 0; (speed, event, cut-off [Hz]).
 
     The cut-off is returned for ``smooth_time_base_s``, which must filter the times alike;
-    None below ``FILTER_FROM_HZ``, where the speed is only converted and clipped.
+    None below ``FILTER_FROM_HZ``, where the speed is only converted and clipped. A speed
+    updated slower than it is sampled (``update_rate_hz``) gets the cut-off of its update rate.
     """
     v = np.asarray(speed_kmh, dtype=float) / 3.6
     if sample_rate_hz < FILTER_FROM_HZ:
         detail = f"not filtered at {sample_rate_hz:.2f} Hz (below {FILTER_FROM_HZ} Hz a low-pass would cut the driving, and differences over the long period already average the noise)"
         return np.clip(v, 0.0, None), CleaningEvent("speed_lowpass", "filtered", 0, detail), None
-    noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ else 0.0
-    fc = lowpass_cutoff_hz(sample_rate_hz, noise)
+    held = update_hz is not None and update_hz < 0.8 * sample_rate_hz
+    noise = speed_noise_sd_mps(v, segment_id) if sample_rate_hz >= NOISE_ADAPTIVE_FROM_HZ and not held else 0.0
+    fc = min(lowpass_cutoff_hz(update_hz), CUTOFF_NYQUIST_FRACTION * sample_rate_hz / 2.0) if held else lowpass_cutoff_hz(sample_rate_hz, noise)
     out, n_filtered = _lowpass_by_segment(v, segment_id, fc, sample_rate_hz)
     out = np.clip(out, 0.0, None)
     event = CleaningEvent(
@@ -151,6 +155,7 @@ def lowpass_speed_mps(speed_kmh: np.ndarray, segment_id: np.ndarray, sample_rate
         n_filtered,
         f"Butterworth order {FILTER_ORDER}, cut-off {fc:.2f} Hz at {sample_rate_hz:.2f} Hz"
         + (f" (speed noise {noise * 3.6:.2f} km/h sd)" if noise > 0 else "")
+        + (f" (the speed is updated at {update_hz:.2f} Hz and held or interpolated between: cut-off of that rate)" if held else "")
         + ", forward-backward (zero phase), per segment",
     )
     return out, event, fc
@@ -314,3 +319,37 @@ def dead_speed_reason(v_mps: np.ndarray, dt_s: np.ndarray, lat_deg: np.ndarray, 
         f"the speed signal covers {covered / 1000:.2f} km where the GPS positions travel {travel / 1000:.1f} km: "
         "a dead or disconnected speed channel; without speed the trip's distance, road load and energy per km cannot be known"
     )
+
+
+HELD_MIN_SAMPLES = 3
+HELD_REGULAR_SHARE = 0.6
+
+
+def update_rate_hz(speed_kmh: np.ndarray, sample_rate_hz: float) -> float:
+    """The rate [Hz] the speed signal is updated at: ``sample_rate_hz``, or less where it is held.
+
+    A logger sampling a CAN bus at 10 Hz whose speed message comes at 1 Hz writes each value
+    ten times (or, resampled, a straight line between them). Its noise then reads 0 and its
+    steps look like 1 s of change in 0.1 s: the 10 Hz filter kept them, and a trial's 10 Hz
+    copy of a 1 Hz trip came out 8 % above it in baseline energy (3 % for the straight lines).
+    Held: the value (or, for lines, its slope) changes at regular intervals of 3 samples or
+    more, 60 % of the intervals within a quarter of their median, among samples above 2 km/h;
+    quantised speed changes at irregular intervals and is not taken for held.
+    """
+    v = np.asarray(speed_kmh, dtype=float)
+    if v.size < 50 or sample_rate_hz < 2.0:
+        return sample_rate_hz
+    moving = np.isfinite(v) & (v > 2.0)
+    scale = max(float(np.nanmax(np.abs(v))), 1.0) * 1e-9
+    for d in (np.diff(v), np.diff(v, 2)):  # held values; straight lines between them
+        knots = np.flatnonzero((np.abs(d) > scale) & moving[: d.size])
+        if knots.size < 10:
+            continue
+        gaps = np.diff(knots)
+        gaps = gaps[gaps <= 100]  # a standstill or a steady cruise is no update interval
+        if gaps.size < 10:
+            continue
+        m = float(np.median(gaps))
+        if m >= HELD_MIN_SAMPLES and (np.abs(gaps - m) <= 0.25 * m).mean() >= HELD_REGULAR_SHARE:
+            return sample_rate_hz / m
+    return sample_rate_hz

@@ -94,9 +94,11 @@ def clean_trip(trip: pl.DataFrame) -> CleanedTrip:
 
     v_in, ev_sign = speed.flip_inverted_sign(_col("speed_kmh"))
     events += [ev_sign] if ev_sign else []
-    v_kmh, v_repaired, ev = speed.repair_speed(v_in, t_s, period)
+    update_hz = speed.update_rate_hz(v_in, rate_hz)
+    # a held speed changes by an update period's worth in one sample: its spike limit is of that period
+    v_kmh, v_repaired, ev = speed.repair_speed(v_in, t_s, max(period, 1.0 / update_hz))
     events += ev
-    v_mps, ev, fc_hz = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz)
+    v_mps, ev, fc_hz = speed.lowpass_speed_mps(v_kmh, segment_id, rate_hz, update_hz)
     events.append(ev)
     dt_s = integration_steps_s(t_s, segment_id)
     accel = acceleration_mps2(v_mps, speed.smooth_time_base_s(t_s, segment_id, rate_hz, fc_hz), segment_id)

@@ -430,3 +430,28 @@ def test_a_clock_stepped_back_is_re_timed_in_file_order_not_interleaved():
     assert f.height == trip.height and (np.diff(f["timestamp"].dt.epoch("us").to_numpy()) > 0).all()
     # the samples in the file's order, so the speed has no zig-zag
     np.testing.assert_array_equal(f["speed_raw_kmh"].to_numpy()[560:640], clean_trip(trip).frame["speed_raw_kmh"].to_numpy()[560:640])
+
+
+@pytest.mark.parametrize("kind", ["held", "lines"])
+def test_a_1_hz_speed_logged_at_10_hz_is_filtered_as_1_hz(kind):
+    """A trial's 10 Hz copy of a 1 Hz trip (values held, or straight lines between them) read as
+    noise-free 10 Hz: a 1 Hz cut-off kept the steps, baseline energy +8 % (held) and +3 % (lines)."""
+    one = make_trip(900, seed=2)
+    t1 = np.arange(900.0)
+    t10 = np.arange(0, 899.0, 0.1)
+    v1 = one["speed_kmh"].to_numpy()
+    v10 = v1[np.searchsorted(t1, t10, side="right") - 1] if kind == "held" else np.interp(t10, t1, v1)
+    ten = make_trip(t10.size, rate_hz=10.0, seed=2, speed_kmh=v10)
+    ref, got = clean_trip(one), clean_trip(ten)
+    (lp,) = [e for e in got.events if e.rule == "speed_lowpass"]
+    assert "updated at 1.00 Hz" in lp.detail and "cut-off 0.30 Hz" in lp.detail, lp.detail
+    assert "speed_spike" not in by_rule(got.events)
+
+    def positive_work(f):  # kinetic energy the speed changes put in, per kg [J/kg]
+        a, v, dt_ = (f[c].to_numpy() for c in ("accel_mps2", "speed_mps", "dt_s"))
+        return float(np.sum(np.clip(a * v, 0, None) * dt_))
+
+    assert positive_work(got.frame) == pytest.approx(positive_work(ref.frame), rel=0.05)
+    # a speed truly sampled at 10 Hz keeps its own cut-off
+    native = clean_trip(make_trip(9000, rate_hz=10.0, seed=2))
+    assert "updated at" not in next(e for e in native.events if e.rule == "speed_lowpass").detail
