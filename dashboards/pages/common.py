@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dash import html
+
 from dashboards.figures.common import empty_figure
 
 BLANK_FIGURE = object()
@@ -19,3 +21,21 @@ def empty_outputs(message: str, *outputs) -> tuple:
         return outputs
     fig = empty_figure(message)
     return tuple(fig if o is BLANK_FIGURE else o for o in outputs)
+
+
+def labelled(label, control) -> html.Div:
+    """A label and its control kept on one line: a narrow window wraps pairs, not a label away from its box."""
+    return html.Div([label, control], style={"display": "flex", "gap": "8px", "alignItems": "center", "whiteSpace": "nowrap"})
+
+
+def labelled_pairs(controls: list) -> list:
+    """Controls with each ``html.Label`` kept beside the control after it (``labelled``)."""
+    out, i = [], 0
+    while i < len(controls):
+        if isinstance(controls[i], html.Label) and i + 1 < len(controls):
+            out.append(labelled(controls[i], controls[i + 1]))
+            i += 2
+        else:
+            out.append(controls[i])
+            i += 1
+    return out

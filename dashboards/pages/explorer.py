@@ -12,7 +12,7 @@ from dash import Input, Output, ctx, dash_table, dcc, html, no_update
 
 from dashboards import ids
 from dashboards.figures import explorer as figures
-from dashboards.pages.common import BLANK_FIGURE, empty_outputs
+from dashboards.pages.common import BLANK_FIGURE, empty_outputs, labelled
 from dashboards.queries import explorer as queries
 from pipeline.derive.kinematics import SPEED_SCALE_MAX_CORRECTION
 
@@ -47,14 +47,20 @@ def layout(db_path, filters: dict | None = None):
             html.H2(TITLE),
             html.Div(
                 [
-                    html.Label("Vehicle", htmlFor=ids.EXPLORER_VEHICLE),
-                    dcc.Dropdown(id=ids.EXPLORER_VEHICLE, options=options, value=first, clearable=False, style={"width": "300px"}),
-                    html.Label("Trip", htmlFor=ids.EXPLORER_TRIP),
+                    labelled(
+                        html.Label("Vehicle", htmlFor=ids.EXPLORER_VEHICLE),
+                        dcc.Dropdown(id=ids.EXPLORER_VEHICLE, options=options, value=first, clearable=False, style={"width": "360px"}),
+                    ),
                     dcc.Location(id=ids.EXPLORER_URL, refresh="callback-nav"),  # written when a trip is picked
-                    dcc.Dropdown(id=ids.EXPLORER_TRIP, options=[], value=None, clearable=False, searchable=True, placeholder="type to search trips", style={"width": "380px"}),
-                    html.Label("Route colour", htmlFor=ids.EXPLORER_COLOUR),
-                    dcc.Dropdown(
-                        id=ids.EXPLORER_COLOUR, options=[{"label": v, "value": k} for k, v in figures.COLOUR_OPTIONS.items()], value="grade", clearable=False, style={"width": "300px"},
+                    labelled(
+                        html.Label("Trip", htmlFor=ids.EXPLORER_TRIP),
+                        dcc.Dropdown(id=ids.EXPLORER_TRIP, options=[], value=None, clearable=False, searchable=True, placeholder="type to search trips", style={"width": "460px"}),
+                    ),
+                    labelled(
+                        html.Label("Route colour", htmlFor=ids.EXPLORER_COLOUR),
+                        dcc.Dropdown(
+                            id=ids.EXPLORER_COLOUR, options=[{"label": v, "value": k} for k, v in figures.COLOUR_OPTIONS.items()], value="grade", clearable=False, style={"width": "300px"},
+                        ),
                     ),
                 ],
                 style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},

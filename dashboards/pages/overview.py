@@ -8,6 +8,7 @@ from dash import Input, Output, dash_table, dcc, html
 from dashboards import ids
 from dashboards.analysis import STYLE_CLASS_LABELS, STYLE_CLASSES
 from dashboards.figures import overview as figures
+from dashboards.pages.common import labelled, labelled_pairs
 from dashboards.queries import overview as queries
 from dashboards.queries.explorer import trip_search
 
@@ -72,26 +73,26 @@ def filter_bar(db_path, vehicle_id: str, dates_id: str, extra: list | None = Non
         vehicle = ""
     start, end = shared.get("start") or None, shared.get("end") or None
     first_day = queries.trip_dates(db_path)[0] if queries.database_ready(db_path) else None
+    # each label with its control, so that a narrow window wraps pairs, not a label away from its box
     return html.Div(
         [
-            html.Label("Vehicle", htmlFor=vehicle_id),
-            dcc.Dropdown(
-                id=vehicle_id,
-                options=options,
-                value=vehicle,
-                clearable=False,
-                style={"width": "320px"},
+            labelled(
+                html.Label("Vehicle", htmlFor=vehicle_id),
+                dcc.Dropdown(id=vehicle_id, options=options, value=vehicle, clearable=False, style={"width": "360px"}),
             ),
-            html.Label("Trip start between"),
-            dcc.DatePickerRange(
-                id=dates_id,
-                display_format="YYYY-MM-DD",
-                start_date=start,
-                end_date=end,
-                initial_visible_month=start or first_day,
-                clearable=True,
+            labelled(
+                html.Label("Trip start between"),
+                dcc.DatePickerRange(
+                    id=dates_id,
+                    display_format="YYYY-MM-DD",
+                    start_date=start,
+                    end_date=end,
+                    initial_visible_month=start or first_day,
+                    clearable=True,
+                    style={"width": "300px"},
+                ),
             ),
-            *(extra or []),
+            *labelled_pairs(extra or []),
         ],
         style={"display": "flex", "gap": "12px", "alignItems": "center", "flexWrap": "wrap"},
     )

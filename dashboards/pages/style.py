@@ -39,7 +39,7 @@ def layout(db_path, filters: dict | None = None):
             options=METRIC_OPTIONS,
             value="pke_mps2",
             clearable=False,
-            style={"width": "280px"},
+            style={"width": "420px"},  # the longest label, "PKE, positive kinetic energy per distance [m/s²]", whole
         ),
     ]
     return html.Div(
