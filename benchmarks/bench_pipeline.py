@@ -3,15 +3,19 @@
 Run: ``make bench`` (1 M samples) or
 ``python -m benchmarks.bench_pipeline --sizes 1e6 1e7 5e7 --formats parquet csv``.
 Prints tables; not part of the test suite. For each fleet size (synthetic
-fleets from ``evpipe simulate``, re-written all as Parquet or all as CSV):
+fleets from ``evpipe simulate``, re-written all as Parquet with the contract's column
+types or all as CSV as the simulator writes it, see ``make_fleet``):
 
 - per stage (parse, clean, derive, store = samples Parquet) samples/s,
   timed in-process over every file; fit and diagnose timed by running them;
 - end to end ``evpipe ingest`` in a child process (``local`` and
-  ``processes`` executors), wall time and peak resident memory of the
-  process tree (``os.wait4``);
+  ``processes`` executors), wall time, CPU time (``os.wait4``) and peak
+  resident memory of the process tree (``/proc`` VmHWM);
 - the reference (``benchmarks/reference_pandas.py``) on the same files, in a
-  child process, and the ratio evpipe / reference;
+  child process, and two ratios reference wall time / evpipe wall time:
+  ``local`` against the reference, one process each (the like-for-like
+  figure), and the ``processes`` pool (``--workers`` processes) against the
+  reference's one process;
 - the scaling exponent of ingest time between the smallest and largest size
   (1.0 = linear).
 """
@@ -29,7 +33,9 @@ from pathlib import Path
 
 import polars as pl
 
+from pipeline.schema import CONTRACT_SAMPLE_COLUMNS
 from pipeline.simulate import SimulationConfig, simulate_fleet
+from pipeline.simulate.writer import CSV_TIMESTAMP_FORMAT
 
 SAMPLES_PER_TRIP = 1350  # about the simulator's mean trip at 1 Hz
 
@@ -40,6 +46,44 @@ memory (about 0.65 GB per million samples, 6.5 GB peak at 10 M), so 50 M in one 
 30 GB; larger fleets are simulated in chunks of at most this size (see ``make_fleet``)."""
 
 
+CSV_TIMESTAMP_PARSE = CSV_TIMESTAMP_FORMAT.replace("%.3f", "%.f")
+"""The simulator's CSV timestamps, ``2026-03-01T08:00:00.100Z``, read back with any fraction."""
+
+
+def typed_log(frame: pl.DataFrame, path: Path) -> pl.DataFrame:
+    """A log in the contract's types (``CONTRACT_SAMPLE_COLUMNS``), as a Parquet export holds it.
+
+    ``frame`` is a simulator file as read: typed (its Parquet) or every column text (its CSV).
+    Text becomes a UTC timestamp or a float; the simulator's CSV-only bad rows (``speed_kmh``
+    "ERR", an empty timestamp) become nulls, which a typed column can hold and both the pipeline
+    and the reference drop. Any other value that would not convert raises, so that no data is
+    lost silently.
+    """
+    exprs = {}
+    for name, dtype in CONTRACT_SAMPLE_COLUMNS.items():
+        if name not in frame.columns or frame.schema[name] == dtype:
+            continue
+        if frame.schema[name] != pl.String:
+            raise ValueError(f"{path}: {name} is {frame.schema[name]}, neither text nor the contract's {dtype}")
+        if isinstance(dtype, pl.Datetime):
+            exprs[name] = pl.col(name).str.to_datetime(CSV_TIMESTAMP_PARSE, time_unit=dtype.time_unit, time_zone=dtype.time_zone, strict=False)
+        else:
+            exprs[name] = pl.col(name).cast(dtype, strict=False)
+    if not exprs:
+        return frame
+    lost = frame.select(pl.col(name).filter(pl.col(name).is_not_null() & e.is_null()).unique().implode() for name, e in exprs.items())
+    for name in lost.columns:
+        values = set(lost[name][0].to_list())
+        if values - {"ERR"} or (values and name != "speed_kmh"):
+            raise ValueError(f"{path}: {name} values {sorted(values)[:5]} do not convert to {CONTRACT_SAMPLE_COLUMNS[name]}")
+    return frame.with_columns(e.alias(name) for name, e in exprs.items())
+
+
+def csv_log(frame: pl.DataFrame) -> pl.DataFrame:
+    """A log to write as CSV as the simulator does: text as read, timestamps in ``CSV_TIMESTAMP_FORMAT``."""
+    return frame.with_columns(pl.col(c).dt.strftime(CSV_TIMESTAMP_FORMAT) for c, t in frame.schema.items() if isinstance(t, pl.Datetime))
+
+
 def make_fleet(root: Path, n_samples: int, fmt: str, seed: int = 3) -> tuple[Path, int]:
     """A synthetic fleet of about ``n_samples`` samples, every file in ``fmt`` (parquet | csv).
 
@@ -47,6 +91,12 @@ def make_fleet(root: Path, n_samples: int, fmt: str, seed: int = 3) -> tuple[Pat
     several simulated fleets (seeds ``seed``, ``seed + 1``, ...), each fleet's vehicle ids
     prefixed ``C<k>-`` so that the vehicles (and their trips) stay distinct, one merged
     ``vehicles.csv``.
+
+    The simulator writes a third of its files each as CSV, CSV.gz and Parquet. For ``parquet``
+    the CSV files are converted to the contract's types (``typed_log``), as a real Parquet
+    export holds them: written as they were read (every column text) they made two thirds of
+    the "Parquet" fleet text to parse. For ``csv`` the CSV files are written back as read
+    (text) and the Parquet files with the simulator's CSV timestamps (``...T08:00:00.100Z``).
     """
     n_vehicles = max(2, min(100, round(math.sqrt(n_samples / SAMPLES_PER_TRIP))))
     trips = max(1, round(n_samples / (n_vehicles * SAMPLES_PER_TRIP)))
@@ -65,7 +115,11 @@ def make_fleet(root: Path, n_samples: int, fmt: str, seed: int = 3) -> tuple[Pat
             target = out / prefix.rstrip("-") / f.relative_to(sim.out_dir)
             target = target.with_name(target.name.split(".")[0] + (".parquet" if fmt == "parquet" else ".csv"))
             target.parent.mkdir(parents=True, exist_ok=True)
-            frame.write_parquet(target) if fmt == "parquet" else frame.write_csv(target)
+            if fmt == "parquet":
+                # the simulator's own settings (pipeline/simulate/writer.py)
+                typed_log(frame, f).write_parquet(target, compression="zstd", statistics=True)
+            else:
+                csv_log(frame).write_csv(target)
         total += sim.n_samples
         if not prefix:
             (out / "vehicles.csv").write_bytes((sim.out_dir / "vehicles.csv").read_bytes())
@@ -147,16 +201,24 @@ def _tree_hwm_kb(root_pid: int) -> int:
     return total
 
 
-def timed_child(argv: list[str]) -> tuple[float, float, int]:
-    """(wall s, peak resident memory of the child's process tree MB, exit code) of a command."""
+def timed_child(argv: list[str]) -> tuple[float, float, int, float]:
+    """(wall s, peak resident memory of the child's process tree MB, exit code, CPU s) of a command.
+
+    CPU s is user + system time of the child and of the processes it waited for (a pool's
+    workers), from ``os.wait4``: on a shared machine it says how much of the cores a run got.
+    """
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     peak_kb = 0
-    while proc.poll() is None:
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid:
+            break
         peak_kb = max(peak_kb, _tree_hwm_kb(proc.pid))
         time.sleep(0.25)
     wall = time.perf_counter() - t0
-    return wall, peak_kb / 1024, proc.returncode
+    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
+    return wall, peak_kb / 1024, proc.returncode, usage.ru_utime + usage.ru_stime
 
 
 def _evpipe(*args: str) -> list[str]:
@@ -180,17 +242,19 @@ def bench_size(n_target: int, fmt: str, work: Path, workers: int, with_models: b
         v = stages.get(k)
         row[f"{k}_msps"] = n / v / 1e6 if v else float("nan")
     db = work / "local.duckdb"
-    row["ingest_s"], row["ingest_peak_mb"], _ = timed_child(_evpipe("ingest", str(source), "--db", str(db), "--no-progress", "--executor", "local"))
+    row["ingest_s"], row["ingest_peak_mb"], _, row["ingest_cpu_s"] = timed_child(
+        _evpipe("ingest", str(source), "--db", str(db), "--no-progress", "--executor", "local")
+    )
     dbp = work / "procs.duckdb"
-    row["ingest_procs_s"], row["ingest_procs_peak_mb"], _ = timed_child(
+    row["ingest_procs_s"], row["ingest_procs_peak_mb"], _, row["ingest_procs_cpu_s"] = timed_child(
         _evpipe("ingest", str(source), "--db", str(dbp), "--no-progress", "--executor", "processes", "--workers", str(workers))
     )
     ref_db = work / "reference.duckdb"
     # A reference that stops early (an exception) would be timed as if it had finished: keep its exit code.
-    row["reference_s"], row["reference_peak_mb"], row["reference_rc"] = timed_child(_reference_cmd(source, ref_db))
+    row["reference_s"], row["reference_peak_mb"], row["reference_rc"], row["reference_cpu_s"] = timed_child(_reference_cmd(source, ref_db))
     if with_models:
-        row["fit_s"], row["fit_peak_mb"], _ = timed_child(_evpipe("fit", "--db", str(db)))
-        row["diagnose_s"], row["diagnose_peak_mb"], _ = timed_child(_evpipe("diagnose", "--db", str(db)))
+        row["fit_s"], row["fit_peak_mb"], _, _ = timed_child(_evpipe("fit", "--db", str(db)))
+        row["diagnose_s"], row["diagnose_peak_mb"], _, _ = timed_child(_evpipe("diagnose", "--db", str(db)))
     return row
 
 
@@ -224,16 +288,25 @@ def main() -> None:
     for r in rows:
         print(f"{r['format']:8} {r['samples']:>11,} " + " ".join(f"{_fmt(r[k + '_msps']):>7}" for k in ("parse", "hash", "clean", "derive", "store")))
 
-    print(f"\nEnd to end (wall s, samples/s, peak memory MB; {args.workers} workers for 'processes'):")
-    print(f"{'format':8} {'samples':>11} {'local s':>8} {'local/s':>10} {'MB':>6} {'procs s':>8} {'procs/s':>10} {'MB':>6} {'pandas s':>9} {'MB':>6} {'speed-up':>9}")
+    print(f"\nEnd to end (wall s, samples/s, peak memory MB; 'procs' = a pool of {args.workers} worker processes):")
+    print(f"{'format':8} {'samples':>11} {'local s':>8} {'local/s':>10} {'MB':>6} {'procs s':>8} {'procs/s':>10} {'MB':>6} {'pandas s':>9} {'MB':>6}")
     for r in rows:
-        best = min(r["ingest_s"], r["ingest_procs_s"])
         print(
             f"{r['format']:8} {r['samples']:>11,} {r['ingest_s']:>8.1f} {r['samples'] / r['ingest_s']:>10,.0f} {r['ingest_peak_mb']:>6.0f} "
             f"{r['ingest_procs_s']:>8.1f} {r['samples'] / r['ingest_procs_s']:>10,.0f} {r['ingest_procs_peak_mb']:>6.0f} "
-            f"{r['reference_s']:>9.1f} {r['reference_peak_mb']:>6.0f} "
-            + (f"{r['reference_s'] / best:>8.2f}x" if r["reference_rc"] == 0 else f"  failed (reference exit {r['reference_rc']}: no ratio)")
+            f"{r['reference_s']:>9.1f} {r['reference_peak_mb']:>6.0f}"
         )
+
+    # The pandas reference is one process. The like-for-like ratio is the local executor's (one
+    # process too); the pool's uses more cores than the reference and is labelled so.
+    print("\nAgainst the pandas reference (its wall s / evpipe's; > 1 = evpipe faster; target >= 10x); CPU s = user + system:")
+    print(f"{'format':8} {'samples':>11} {'local vs ref, 1 process each':>29} {f'pool vs ref, {args.workers} processes vs 1':>31} {'CPU s local':>12} {'procs':>7} {'pandas':>7}")
+    for r in rows:
+        if r["reference_rc"] == 0:
+            ratios = f"{r['reference_s'] / r['ingest_s']:>28.2f}x {r['reference_s'] / r['ingest_procs_s']:>30.2f}x"
+        else:
+            ratios = f"{'failed (reference exit ' + str(r['reference_rc']) + '): no ratio':>60}"
+        print(f"{r['format']:8} {r['samples']:>11,} {ratios} {r['ingest_cpu_s']:>12.1f} {r['ingest_procs_cpu_s']:>7.1f} {r['reference_cpu_s']:>7.1f}")
     models = [r for r in rows if "fit_s" in r]
     if models:
         print("\nModels (wall s, samples/s, peak MB):")
