@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline import parallel
-from pipeline.ingest import native
+from pipeline.ingest import listing, native
 from pipeline.ingest.hashing import file_digest
 from pipeline.ingest.native import QuarantineError
 from pipeline.ingest.trips import ProcessedTrip, process_trip, split_trips
@@ -40,6 +40,23 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_PARTIAL = 3  # ran to the end, but some files or trips were quarantined
 EXIT_LOCKED = 75  # EX_TEMPFAIL: another writer holds the database
+
+
+class SourceUnavailable(Exception):
+    """The source folder cannot be listed this run: exit 1; ``watch`` tries again next round."""
+
+
+class SourceMissing(SourceUnavailable, FileNotFoundError):
+    pass
+
+
+class SourceUnreadable(SourceUnavailable, PermissionError, ValueError):
+    """The source folder exists but this user may not list it.
+
+    A ``ValueError`` as well, so that the command line's one-line report of a bad
+    source (it takes ``FileNotFoundError`` and ``ValueError``) covers it: a traceback
+    ended such a run.
+    """
 
 
 @dataclass
@@ -84,6 +101,7 @@ class RunSummary:
     files_still_quarantined: int = 0  # unchanged since an earlier run quarantined them
     files_removed: int = 0  # read by an earlier run, gone from the folder now
     files_unread: int = 0  # with no log found: files in the folder that no reader of this --source reads
+    unlisted: list[listing.Unlisted] = field(default_factory=list)  # folders under the source this user could not list
     messages: list[str] = field(default_factory=list)
     off_rate_trips: list[tuple[str, float]] = field(default_factory=list)  # (trip key, Hz) outside the contract's rates
 
@@ -93,7 +111,8 @@ class RunSummary:
         # must not see it vanish after the first run
         if self.files_seen == 0 and self.files_unread:
             return EXIT_FAILED  # files are there but none is read: a misconfigured job, which cron must hear of
-        return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected or self.files_still_quarantined) else EXIT_OK
+        # a folder that could not be listed hides files the run may have missed: partial, as a quarantined file
+        return EXIT_PARTIAL if (self.files_quarantined or self.trips_rejected or self.files_still_quarantined or self.unlisted) else EXIT_OK
 
     def add(self, fr: FileResult) -> None:
         self.rows_in += fr.rows_in
@@ -233,10 +252,65 @@ def _unread_files(folder: Path) -> list[Path]:
     """Files under ``folder`` a reader could have meant to read: not hidden, not a vehicle table."""
     if not folder.is_dir():
         return []
-    return [
-        p for p in folder.rglob("*")
-        if p.is_file() and p.name.lower() not in native.VEHICLE_TABLE_NAMES and not native.is_hidden(p, folder)
-    ]
+    return [p for p in listing.walk(folder).files if p.name.lower() not in native.VEHICLE_TABLE_NAMES]
+
+
+def _check_source(source_dir: Path) -> None:
+    """Raise ``SourceMissing`` or ``SourceUnreadable`` unless ``source_dir`` can be listed."""
+    try:
+        if not os.path.isdir(source_dir):
+            os.stat(source_dir)  # a single file as the source: there, or not
+            return
+        os.scandir(source_dir).close()
+    except FileNotFoundError:
+        raise SourceMissing(f"{source_dir}: no such file or directory") from None
+    except OSError as exc:
+        raise SourceUnreadable(f"{source_dir}: the source folder cannot be read by this user ({_user()}): {listing.os_error_reason(exc)}") from None
+
+
+def _user() -> str:
+    import pwd
+
+    try:
+        return pwd.getpwuid(os.geteuid()).pw_name
+    except KeyError:
+        return f"uid {os.geteuid()}"
+
+
+def _known_gone(path: str, unlisted: tuple[str, ...]) -> bool:
+    """``path`` is not on the disk: not under a folder that could not be listed, and stat says "no such file".
+
+    ``os.path.exists`` is also False for a file in a folder this user may not search, which
+    marked such files removed (a trial's run did, for every file of an unreadable vehicle folder).
+    """
+    if any(path == u or path.startswith(u + os.sep) for u in unlisted):
+        return False
+    try:
+        os.stat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return True
+    except OSError:
+        return False  # there, as far as anyone can tell (permission denied, an I/O error)
+    return False
+
+
+def _unreadable_file(path: Path, size_bytes: int, mtime_ns: int, exc: OSError) -> FileResult:
+    """A file that cannot be opened (permissions, an I/O error): quarantined as ``file_unreadable``, with no digest.
+
+    No digest marks it for the next run to try again although its size and mtime stay
+    (a ``chmod`` that lets the job read it changes neither).
+    """
+    reason = f"cannot open the file: {listing.os_error_reason(exc)} (as user {_user()})"
+    q = {"vehicle_id": None, "trip_id": None, "rule": "file_unreadable", "reason": reason, "n_rows": None}
+    return FileResult(str(path), None, size_bytes, mtime_ns, "quarantined", quarantine=[q], message=f"file_unreadable: {reason}")
+
+
+def _unlisted_entry(u: listing.Unlisted) -> FileResult:
+    """A folder that could not be listed, recorded as a quarantined file is (quarantine, ingested_files, source_files)."""
+    who = "" if u.rule == "symlink_broken" else f" (as user {_user()})"
+    reason = f"{u.reason}{who}: the files under it are not read, nor marked removed"
+    q = {"vehicle_id": None, "trip_id": None, "rule": u.rule, "reason": reason, "n_rows": None}
+    return FileResult(str(u.path), None, 0, 0, "quarantined", quarantine=[q], message=f"{u.rule}: {reason}")
 
 
 def _count_rows(path: Path) -> int:
@@ -298,8 +372,7 @@ def ingest(
     # absolute, so that a file is one row of source_files however the folder was named (a
     # relative path from another working directory re-read every file as new)
     source_dir, db_path = Path(os.path.abspath(source_dir)), Path(db_path)
-    if not source_dir.exists():
-        raise FileNotFoundError(f"{source_dir}: no such file or directory")
+    _check_source(source_dir)
     discover, _, read_vehicles = _reader(source)
     progress = sys.stderr.isatty() if progress is None else progress
     with store.writer_lock(db_path, lock_timeout_s):
@@ -311,6 +384,15 @@ def ingest(
         run_id = state.next_run_id
         summary = RunSummary(run_id)
         started = dt.datetime.now(dt.UTC)
+        # what could not be listed (a folder this user may not read) and the paths walked once for
+        # two (symlinks); discover lists the same tree, for its own kind of file
+        tree = listing.walk(source_dir)
+        if any(u.path == source_dir for u in tree.unlisted):  # since _check_source
+            raise SourceUnreadable(f"{source_dir}: the source folder cannot be read by this user ({_user()})")
+        summary.unlisted = tree.unlisted
+        for note in tree.notes:
+            log.warning("%s", note)
+        summary.messages += tree.notes
         files = discover(source_dir)
         summary.files_seen = len(files)
         # files of this folder that an earlier run read and that are gone now: marked removed
@@ -318,8 +400,12 @@ def ingest(
         # is no longer listed as quarantined
         present = {str(p) for p in files}
         root_prefix = str(source_dir) + os.sep
-        # (gone from the disk, not merely unread by this --source: another reader may list other files)
-        gone = [p for p in state.files if p not in present and p not in state.removed_files and (p == str(source_dir) or p.startswith(root_prefix)) and not os.path.exists(p)]
+        unlisted = tuple(str(u.path) for u in tree.unlisted)
+        # (gone from the disk, not merely unread by this --source: another reader may list other files;
+        # nor merely out of sight: a file under a folder that could not be listed is not known to be gone)
+        gone = [p for p in state.files if p not in present and p not in state.removed_files and (p == str(source_dir) or p.startswith(root_prefix)) and _known_gone(p, unlisted)]
+        # a folder an earlier run could not list (quarantined, no digest) that lists now: no longer a problem
+        relisted = [p for p in state.quarantined_files if state.files[p][2] is None and p not in gone and p not in unlisted and os.path.isdir(p) and p.startswith(root_prefix)]
         if not files:
             summary.files_unread = len(_unread_files(source_dir))
         vehicles, warnings = read_vehicles(source_dir)
@@ -327,8 +413,10 @@ def ingest(
 
         batch: list[FileResult] = []
         # unchanged files whose mtime moved, with the status they keep; removed files
-        touched: list[tuple[str, int, int, str, str]] = [(p, *state.files[p][:3], "removed") for p in gone]
+        touched: list[tuple[str, int, int, str, str]] = [(p, *state.files[p][:3], "removed") for p in [*gone, *relisted]]
         summary.files_removed = len(gone)
+        # the folders that could not be listed and the files that could not be opened, published with the first batch
+        batch.extend(_unlisted_entry(u) for u in tree.unlisted)
         batch_n = 0
         first = True
         bar = _Progress(len(files), progress)
@@ -362,20 +450,45 @@ def ingest(
         samples_folder = samples_dir(db_path)
         tasks: list[FileTask] = []
         for path in files:
-            stat = path.stat()
+            try:
+                stat = path.stat()
+            except FileNotFoundError:  # deleted since it was listed: the next run marks it removed
+                bar.step(path.name)
+                continue
+            except OSError as exc:
+                summary.add(fr := _unreadable_file(path, 0, 0, exc))
+                batch.append(fr)
+                bar.step(path.name)
+                continue
             prev = state.files.get(str(path))
             still_quarantined = str(path) in state.quarantined_files
+            same = prev is not None and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns
             # quarantined by another reader (ingest's own hint: "pass --source bmw-i3-tum"): this one may read it
             other_reader = still_quarantined and state.read_with.get(str(path), source) != source
-            if (still_quarantined and (retry_quarantined or other_reader)) or str(path) in state.removed_files:  # a removed file back: read afresh
-                tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, file_digest(path)))
-                continue
-            if prev and prev[0] == stat.st_size and prev[1] == stat.st_mtime_ns:
+            # a file no earlier run could open (no digest) is tried again: a chmod leaves its size and mtime
+            again = (still_quarantined and (retry_quarantined or other_reader or prev[2] is None)) or str(path) in state.removed_files  # a removed file back: read afresh
+            if same and not again:
                 summary.files_unchanged += 1
                 summary.files_still_quarantined += still_quarantined
                 bar.step(path.name)
                 continue
-            digest = file_digest(path)
+            try:
+                digest = file_digest(path)
+            except FileNotFoundError:
+                bar.step(path.name)
+                continue
+            except OSError as exc:  # one file this user may not read must not stop the batch (it did, with a traceback)
+                if same and prev[2] is None:  # as unreadable as at the last run: still quarantined
+                    summary.files_unchanged += 1
+                    summary.files_still_quarantined += 1
+                else:
+                    summary.add(fr := _unreadable_file(path, stat.st_size, stat.st_mtime_ns, exc))
+                    batch.append(fr)
+                bar.step(path.name)
+                continue
+            if again:
+                tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
+                continue
             if prev and prev[2] == digest:
                 summary.files_unchanged += 1
                 summary.files_still_quarantined += still_quarantined
@@ -383,6 +496,8 @@ def ingest(
                 bar.step(path.name)
                 continue
             tasks.append(FileTask(str(path), stat.st_size, stat.st_mtime_ns, digest))
+        for fr in batch:  # the folders and files that could not be read, so far the batch's only entries
+            log.warning("%s", f"{fr.path}: quarantined: {fr.message}")
 
         pending_samples = 0
         stored_by: dict[tuple[str, str], str] = {}  # trip -> file of this run that stored it
@@ -443,7 +558,8 @@ def watch(
     """Run ``ingest`` every ``every_s`` seconds until interrupted (for hosts without cron or systemd).
 
     Returns the exit status of the last round, as a single ``ingest`` would give it (0, 3, or
-    75 when the round was skipped because another writer held the lock).
+    75 when the round was skipped because another writer held the lock, 1 when the source
+    folder was missing or could not be read: the rounds go on).
     """
     n, code = 0, EXIT_OK
     while max_runs is None or n < max_runs:
@@ -455,6 +571,9 @@ def watch(
         except store.DatabaseLocked as exc:
             report(f"skipped this round: {exc}")
             code = EXIT_LOCKED
+        except SourceUnavailable as exc:  # a share unmounted for a while: the next round may find it (this one ended the watch)
+            report(f"skipped this round: {exc}; trying again in {every_s:g} s")
+            code = EXIT_FAILED
         n += 1
         if max_runs is not None and n >= max_runs:
             break
@@ -475,6 +594,8 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
     ]
     if s.files_removed:
         lines.append(f"  removed {_n(s.files_removed, 'file')} read by an earlier run {'is' if s.files_removed == 1 else 'are'} no longer in the folder (their trips stay; source_files marks {'it' if s.files_removed == 1 else 'them'} removed)")
+    for u in s.unlisted:
+        lines.append(f"  unread  {u.path}: {u.rule}: {u.reason}; the files under it are not read, nor marked removed")
     if s.files_still_quarantined:
         lines.append(f"  still   {_n(s.files_still_quarantined, 'file')} quarantined by an earlier run and unchanged since (fix or remove {'it' if s.files_still_quarantined == 1 else 'them'})")
     lines += [f"  note: {m}" for m in s.messages]
@@ -488,6 +609,6 @@ def format_summary(s: RunSummary, db_path: Path) -> str:
         )
     if s.files_still_quarantined:
         lines.append(f"  see: evpipe sql --db {db_path} \"select source_file, last_run_id from source_files where status = 'quarantined'\"")
-    if s.files_quarantined or s.trips_rejected:
+    if s.files_quarantined or s.trips_rejected or s.unlisted:
         lines.append(f"  see: evpipe sql --db {db_path} \"select * from quarantine where run_id = {s.run_id}\"")
     return "\n".join(lines)

@@ -23,6 +23,7 @@ from urllib.parse import quote
 import numpy as np
 import polars as pl
 
+from pipeline.ingest import listing
 from pipeline.schema import (
     CATEGORICAL_LEVELS,
     CONTRACT_SAMPLE_COLUMNS,
@@ -89,12 +90,14 @@ def discover(directory: Path) -> list[Path]:
     """Trip-log files under ``directory``, recursively, in a stable order.
 
     Hidden files and folders (``.name``) are skipped: they are editor or sync
-    artefacts, never logs.
+    artefacts, never logs. Symlinked folders are followed and a file reached
+    by two paths is listed once (``listing.walk``, which also says what it
+    could not list: ``pipeline.run`` reports that).
     """
     directory = Path(directory)
     if directory.is_file():
         return [directory] if is_log_file(directory) else []
-    return sorted(p for p in directory.rglob("*") if p.is_file() and is_log_file(p) and not is_hidden(p, directory))
+    return [p for p in listing.walk(directory).files if is_log_file(p) and not is_hidden(p, directory)]
 
 
 def is_hidden(path: Path, root: Path) -> bool:
@@ -647,8 +650,8 @@ def read_vehicles(directory: Path) -> tuple[pl.DataFrame, list[str]]:
     directory = Path(directory)
     root = directory if directory.is_dir() else directory.parent
     frames, warnings = [], []
-    for p in sorted(root.rglob("*")):
-        if not (p.is_file() and p.name.lower() in VEHICLE_TABLE_NAMES):
+    for p in listing.walk(root).files:  # a vehicle table in a symlinked folder too
+        if p.name.lower() not in VEHICLE_TABLE_NAMES:
             continue
         try:
             raw = pl.read_parquet(p) if p.name.lower().endswith(".parquet") else pl.read_csv(p, infer_schema=False)

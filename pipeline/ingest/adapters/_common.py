@@ -6,6 +6,7 @@ adapters return are defined once, by :mod:`pipeline.schema`.
 
 from __future__ import annotations
 
+import fnmatch
 from collections.abc import Callable, Mapping
 from functools import wraps
 from pathlib import Path
@@ -13,6 +14,7 @@ from typing import TypeVar
 
 import polars as pl
 
+from pipeline.ingest import listing
 from pipeline.schema import CONTRACT_SAMPLE_COLUMNS, VEHICLE_COLUMNS
 
 T = TypeVar("T")
@@ -32,6 +34,14 @@ class AdapterError(Exception):
         self.path = Path(path)
         self.reason = reason
         super().__init__(f"{self.path}: {reason}")
+
+
+def files_named(directory: Path, pattern: str) -> list[Path]:
+    """Files under ``directory`` whose name matches ``pattern`` (case-sensitive), sorted.
+
+    Listed as native logs are (``listing.walk``): through symlinked folders, each file once.
+    """
+    return [p for p in listing.walk(directory).files if fnmatch.fnmatchcase(p.name, pattern)]
 
 
 def wrap_read_errors(func: Callable[[Path], T]) -> Callable[[Path], T]:

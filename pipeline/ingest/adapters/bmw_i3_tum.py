@@ -17,6 +17,7 @@ import polars as pl
 from pipeline.ingest.adapters._common import (
     AdapterError,
     check_complete_last_line,
+    files_named,
     require_columns,
     seconds_to_duration,
     to_contract,
@@ -77,7 +78,7 @@ docs/real_data.md.
 
 def discover(directory: Path) -> list[Path]:
     """Trip files ``Trip*.csv`` under ``directory`` (recursive), sorted; skips Overview.csv."""
-    return sorted(p for p in Path(directory).rglob("Trip*.csv") if p.is_file())
+    return files_named(directory, "Trip*.csv")
 
 
 def _read_overview(path: Path) -> pl.DataFrame:

@@ -18,6 +18,7 @@ from pipeline.constants import KMH_PER_MPS
 from pipeline.ingest.adapters._common import (
     AdapterError,
     check_complete_last_line,
+    files_named,
     require_columns,
     seconds_to_duration,
     to_contract,
@@ -47,7 +48,7 @@ REQUIRED_SOURCE_COLUMNS = [TIME_COLUMN, "cycMps"]
 
 def discover(directory: Path) -> list[Path]:
     """Cycle CSVs under ``directory`` (recursive), sorted."""
-    return sorted(p for p in Path(directory).rglob("*.csv") if p.is_file())
+    return files_named(directory, "*.csv")
 
 
 @wrap_read_errors

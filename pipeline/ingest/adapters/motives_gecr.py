@@ -18,6 +18,7 @@ import polars as pl
 from pipeline.ingest.adapters._common import (
     AdapterError,
     check_complete_last_line,
+    files_named,
     require_columns,
     seconds_to_duration,
     to_contract,
@@ -71,11 +72,7 @@ WALL_CLOCK_FORMATS = ("%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S")  # ISO as wri
 
 def discover(directory: Path) -> list[Path]:
     """CSV files under ``directory`` (recursive) in ``real_world/`` or ``lab_dyno/``, sorted."""
-    return sorted(
-        p
-        for p in Path(directory).rglob("*.csv")
-        if p.is_file() and p.parent.name in ("real_world", "lab_dyno")
-    )
+    return [p for p in files_named(directory, "*.csv") if p.parent.name in ("real_world", "lab_dyno")]
 
 
 def is_lab_dyno(path: Path, columns: list[str]) -> bool:

@@ -21,6 +21,7 @@ from pipeline.ingest.adapters._common import (
     US_PER_S,
     AdapterError,
     check_complete_last_line,
+    files_named,
     require_columns,
     to_contract,
     to_float,
@@ -62,9 +63,7 @@ HALF_DAY_US = US_PER_DAY // 2
 
 def discover(directory: Path) -> list[Path]:
     """Car Scanner logs ``YYYY-MM-DD_HH-MM-SS*.csv`` under ``directory`` (recursive), sorted."""
-    return sorted(
-        p for p in Path(directory).rglob("*.csv") if p.is_file() and FILE_NAME_PATTERN.match(p.name)
-    )
+    return [p for p in files_named(directory, "*.csv") if FILE_NAME_PATTERN.match(p.name)]
 
 
 def file_start_local(path: Path) -> datetime:
