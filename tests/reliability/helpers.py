@@ -14,15 +14,15 @@ from tests.factory import make_trip, to_csv_frame
 NAMED_RULES = {
     # file level (pipeline/ingest/native.py, pipeline/run.py)
     "file_unreadable",
-    # a folder or link under the source that could not be listed (pipeline/ingest/listing.py)
-    "folder_unreadable",
-    "symlink_broken",
-    "path_unreadable",
     "missing_required_columns",
     "empty_file",
     "column_wrong_type",
     "duplicate_column",
     "adapter_error",
+    # a folder or link under the source that could not be listed (pipeline/ingest/listing.py)
+    "folder_unreadable",
+    "symlink_broken",
+    "path_unreadable",
     # row and trip level
     "bad_row",
     "trip_too_short",
