@@ -26,6 +26,7 @@ NAMED_RULES = {
     # row and trip level
     "bad_row",
     "trip_too_short",
+    "speed_unusable",  # pipeline/clean/trip.py, since f95a0ca
 }
 
 
