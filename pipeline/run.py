@@ -306,7 +306,11 @@ def _unreadable_file(path: Path, size_bytes: int, mtime_ns: int, exc: OSError) -
 
 
 def _unlisted_entry(u: listing.Unlisted) -> FileResult:
-    """A folder that could not be listed, recorded as a quarantined file is (quarantine, ingested_files, source_files)."""
+    """A folder that could not be listed, recorded where a quarantined file is (quarantine, ingested_files, source_files).
+
+    Not counted as a quarantined file (``RunSummary.unlisted`` makes the run partial); its
+    ``source_files`` row, with no digest, is marked removed once the folder lists again.
+    """
     who = "" if u.rule == "symlink_broken" else f" (as user {_user()})"
     reason = f"{u.reason}{who}: the files under it are not read, nor marked removed"
     q = {"vehicle_id": None, "trip_id": None, "rule": u.rule, "reason": reason, "n_rows": None}
@@ -366,8 +370,10 @@ def ingest(
     only when it changes, or with ``retry_quarantined`` (after an upgrade of
     the readers, say).
 
-    Raises ``store.DatabaseLocked`` when another writer holds the database and
-    ``FileNotFoundError`` when ``source_dir`` does not exist.
+    Raises ``store.DatabaseLocked`` when another writer holds the database,
+    ``SourceMissing`` (a ``FileNotFoundError``) when ``source_dir`` does not exist and
+    ``SourceUnreadable`` when this user may not list it. A folder below it that cannot
+    be listed, or a file that cannot be opened, is quarantined and the run goes on.
     """
     # absolute, so that a file is one row of source_files however the folder was named (a
     # relative path from another working directory re-read every file as new)

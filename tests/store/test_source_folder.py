@@ -120,12 +120,15 @@ def test_a_folder_the_job_may_not_read_is_named_and_its_files_are_not_marked_rem
     src.chmod(0)
     try:
         r = job.ingest(src)
+        watched = job.ingest(src, "--watch", "--every", "1", "--max-runs", "2")
     finally:
         src.chmod(0o755)
     assert r.returncode == run.EXIT_FAILED, (r.stdout, r.stderr)
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith(f"evpipe ingest: {src}: the source folder cannot be read by this user") and line.endswith("permission denied")
     assert q(job.db, "select count(*) from ingestion_runs") == [(3,)]
+    # --watch says so each round and goes on
+    assert watched.returncode == run.EXIT_FAILED and watched.stdout.count("skipped this round") == 2, (watched.stdout, watched.stderr)
 
 
 def test_a_log_file_the_job_may_not_read_is_quarantined_and_the_batch_goes_on(job):
