@@ -20,6 +20,10 @@ NAMED_RULES = {
     "duplicate_column",
     "adapter_error",
     "no_usable_rows",  # every row dropped for its field count
+    # a folder or link under the source that could not be listed (pipeline/ingest/listing.py)
+    "folder_unreadable",
+    "symlink_broken",
+    "path_unreadable",
     # row and trip level
     "bad_row",
     "trip_too_short",
