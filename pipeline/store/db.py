@@ -33,6 +33,7 @@ import itertools
 import logging
 import os
 import shutil
+import stat
 import threading
 import time
 from collections.abc import Iterator
@@ -227,9 +228,31 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
         if not ok:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
+    if db_path.exists():
+        keep_access(db_path, tmp)
     _fsync_path(tmp)
     os.replace(tmp, db_path)
     _fsync_path(db_path.parent, directory=True)
+
+
+def keep_access(live: Path, new: Path) -> None:
+    """Give ``new`` the permission bits, group and owner of ``live``, which it is about to replace.
+
+    The temporary file is created with this process's umask and user: renamed
+    over the live file as it is, a database an admin shared as 640 with the
+    analysts' group became 644 root:root (or 600 under umask 077, locking the
+    readers out). Owner and group are kept where this user may set them: a
+    non-root writer can give its file only a group it belongs to, so a refused
+    ``chown`` is no error (the file stays this writer's).
+    """
+    st = live.stat()
+    os.chmod(new, stat.S_IMODE(st.st_mode))
+    for uid in (st.st_uid, -1):  # both, else the group alone
+        try:
+            os.chown(new, uid, st.st_gid)
+            break
+        except PermissionError:
+            continue
 
 
 def connect_readonly(
