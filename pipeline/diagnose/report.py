@@ -179,9 +179,10 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
 
     The Parquet files (``<db>.predictions/diagnosed/run_<stamp>/``, view
     ``sample_diagnosed``) are written, each under a temporary name and then
-    renamed, before the database that names their run is published; older
-    runs' files are removed after it. A reader therefore sees either the old
-    diagnosis or the new one, never a mix.
+    renamed, before the database that names their run is published; the runs
+    before the one it replaces are removed after it (that one stays for the
+    readers still on the state naming it). A reader therefore sees either the
+    old diagnosis or the new one, never a mix, and never loses its files.
     """
     diagnosed_at = dt.datetime.now(dt.UTC)
     rows = [
@@ -194,7 +195,7 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
         }
         for f in d.findings
     ]
-    run_folder = diagnosed_dir(db_path) / f"run_{diagnosed_at:%Y%m%dT%H%M%S%fZ}"
+    run_folder = diagnosed_dir(db_path) / _run_folder_name(diagnosed_at)
     with store.writer_lock(db_path, lock_timeout_s), store.publish(db_path) as con:
         # The diagnosis reads without the lock (an ingest every 15 minutes must not wait for it):
         # what it read must still be what the database holds, or its rows would come back over
@@ -207,6 +208,7 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
             raise DiagnosisStale(f"{db_path} changed while diagnosing ({changed or f'fit {fit_id} replaced fit {d.fit_id}'}); nothing stored")
         if d.sample_power is not None:
             _write_sample_power(run_folder, d.sample_power, fit_id, diagnosed_at)
+        previous = con.execute("select max(diagnosed_at) from diagnosis_runs").fetchone()[0]
         con.execute("delete from diagnosis_findings")
         con.execute("delete from diagnosis_locations")
         con.execute("delete from trip_predictions where model = 'diagnosed'")
@@ -221,9 +223,15 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
         con.execute("insert into trip_predictions (vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout) select vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout from _p")
         con.unregister("_p")
         con.execute("insert into diagnosis_runs values (?, ?, ?, ?, ?, ?)", [diagnosed_at, d.dataset, d.n_trips, len(d.findings), json.dumps(report), summary])
+    keep = {run_folder.name, _run_folder_name(previous) if previous is not None else None}
     for old in diagnosed_dir(db_path).glob("run_*"):
-        if old.name != run_folder.name:
+        if old.name not in keep:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def _run_folder_name(diagnosed_at: dt.datetime) -> str:
+    """``run_<UTC stamp>``: the folder of the diagnosis stored at ``diagnosed_at`` (DuckDB returns it in its session's zone)."""
+    return f"run_{diagnosed_at.astimezone(dt.UTC):%Y%m%dT%H%M%S%fZ}"
 
 
 def _write_sample_power(folder: Path, frame: pl.DataFrame, fit_id: int | None, diagnosed_at: dt.datetime) -> None:

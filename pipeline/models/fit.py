@@ -312,6 +312,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
             samples = con.sql(SAMPLE_QUERY).pl()
             has_fits = con.execute("select count(*) from duckdb_tables() where table_name = 'fit_runs'").fetchall()[0][0]
             fit_id = int(con.execute("select coalesce(max(fit_id), 0) + 1 from fit_runs").fetchall()[0][0]) if has_fits else 1
+            previous = con.execute("select max(fit_id) from fit_runs where finished_at is not null").fetchone()[0] if has_fits else None
         finally:
             con.close()
         started = dt.datetime.now(dt.UTC)
@@ -347,7 +348,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
                 "insert into fit_runs values (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 [fit_id, started, dt.datetime.now(dt.UTC), out.n_trips, out.n_trips_battery, out.n_samples, folds, identify, "; ".join(out.warnings)[:4000]],
             )
-        _remove_old_predictions(predictions_dir(db_path), keep=f"fit_{fit_id}")
+        _remove_old_predictions(predictions_dir(db_path), keep={f"fit_{fit_id}", f"fit_{previous}"})
         out.summary = tables["model_summary"]
     return out
 
@@ -363,11 +364,19 @@ def _write_predictions(folder: Path, frame: pl.DataFrame) -> None:
         os.replace(tmp, path)
 
 
-def _remove_old_predictions(root: Path, keep: str) -> None:
+def _remove_old_predictions(root: Path, keep: set[str]) -> None:
+    """Delete every ``fit_*`` folder but ``keep``: the new fit's and the one it replaces.
+
+    A reader that attached the database before this fit published still reads
+    the previous fit's files (``sample_predictions`` picks the fit its state
+    names); deleted at once, they vanished under it (a trial's query loop hit
+    'Cannot open file' in 2 of 4 fits). Older ones, and those of fits that
+    never published, go.
+    """
     import shutil
 
     for p in root.glob("fit_*"):
-        if p.name != keep:
+        if p.name not in keep:
             shutil.rmtree(p, ignore_errors=True)
 
 

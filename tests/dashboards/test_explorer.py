@@ -266,7 +266,8 @@ def test_a_new_diagnosis_replaces_the_old_files_and_a_refit_hides_them(analysed_
     )
     store_report(db, stand_in, {}, "")
     runs = list((db.with_name(db.stem + ".predictions") / "diagnosed").iterdir())
-    assert len(runs) == 1 and not list(runs[0].glob(".*"))  # the old run removed, no temporary file left
+    # the new run and the one it replaced (kept for readers still on the state before), no temporary file left
+    assert len(runs) == 2 and not any(list(r.glob(".*")) for r in runs)
     after = _ref(db, "select vehicle_id, trip_id, sample_index, power_diagnosed_w from sample_diagnosed order by all")
     assert after.height == before.height
     np.testing.assert_allclose(after["power_diagnosed_w"].to_numpy(), before["power_diagnosed_w"].to_numpy() + 1000.0)
