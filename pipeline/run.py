@@ -297,7 +297,10 @@ def ingest(
     """
     # absolute, so that a file is one row of source_files however the folder was named (a
     # relative path from another working directory re-read every file as new)
-    source_dir, db_path = Path(os.path.abspath(source_dir)), Path(db_path)
+    source_dir = Path(os.path.abspath(source_dir))
+    # the real file, once: workers elsewhere get an absolute samples folder, and a publish
+    # replaces the file a symlink points at, not the link
+    db_path = Path(db_path).resolve()
     if not source_dir.exists():
         raise FileNotFoundError(f"{source_dir}: no such file or directory")
     discover, _, read_vehicles = _reader(source)

@@ -184,6 +184,7 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
     readers still on the state naming it). A reader therefore sees either the
     old diagnosis or the new one, never a mix, and never loses its files.
     """
+    db_path = Path(db_path).resolve()  # the file a symlink names: publish replaces it, not the link
     diagnosed_at = dt.datetime.now(dt.UTC)
     rows = [
         {

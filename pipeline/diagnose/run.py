@@ -210,7 +210,7 @@ def _scramble(st: State, field_name: str, kind: str, rng) -> State:
 
 def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | None = None, lock_timeout_s: float = 0.0) -> Diagnosis:
     """Run the whole diagnosis on a fitted database (see the module docstring)."""
-    db_path = Path(db_path)
+    db_path = Path(db_path).resolve()  # the file a symlink names, as fit and store_report use it
     from pipeline.models.fit import fit, stale_fit_reason
 
     con = store.connect_readonly(db_path)

@@ -301,7 +301,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
     """Fit and store every model; see the module docstring for the flow."""
     if identify not in ("missing", "all", "none"):
         raise ValueError(f"identify must be missing, all or none, not {identify!r}")
-    db_path = Path(db_path)
+    db_path = Path(db_path).resolve()  # the file a symlink names: publish replaces it, not the link
     if not db_path.exists():  # before the lock, which would leave a stray .lock file beside nothing
         raise FileNotFoundError(f"{db_path}: no such database (run `evpipe ingest SOURCE --db {db_path}` first)")
     with store.writer_lock(db_path, lock_timeout_s):

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import os
 import stat
+import subprocess
+import sys
+
+import pytest
 
 from pipeline import run
 from pipeline.models.fit import fit
@@ -36,3 +40,38 @@ def test_a_publish_keeps_the_files_mode_group_and_owner(tmp_path):
     assert q(db, "select count(*) from trips") == [(4,)]
 
 
+def test_a_symlinked_database_stays_a_link_and_keeps_one_samples_folder(tmp_path):
+    """A database moved to a bigger disk and linked back: the publish replaces the real file, not the link."""
+    src = write_fleet(tmp_path / "logs", n_files=1)
+    real = tmp_path / "big_disk" / "fleet.duckdb"
+    run.ingest(src, real, progress=False)
+    link = tmp_path / "srv" / "fleet.duckdb"
+    link.parent.mkdir()
+    link.symlink_to(real)
+    write_fleet(tmp_path / "logs", n_files=2)
+    run.ingest(src, link, progress=False)
+    fit(link, folds=2)
+    assert link.is_symlink() and link.resolve() == real
+    assert sorted(p.name for p in link.parent.iterdir()) == ["fleet.duckdb"]  # no samples folder, lock or copy beside the link
+    assert q(link, "select count(*), sum(n_samples) from trips") == [(4, 1200)] and _samples_whole(real)
+
+
+def test_a_relative_db_with_a_dask_scheduler_stores_samples_beside_the_database(tmp_path, monkeypatch):
+    """The workers run in another working directory: a relative samples folder put the samples there (exit 0, samples empty)."""
+    distributed = pytest.importorskip("distributed")
+    src = write_fleet(tmp_path / "logs", n_files=2)
+    (tmp_path / "workers").mkdir()
+    (tmp_path / "client").mkdir()
+    monkeypatch.chdir(tmp_path / "workers")  # the worker processes start here
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "pipeline.cli", "ingest", str(src), "--db", "fleet.duckdb", "--executor", "dask", "--scheduler", cluster.scheduler_address, "--no-progress"],
+            capture_output=True, text=True, timeout=300, cwd=tmp_path / "client",
+        )  # fmt: skip
+    finally:
+        cluster.close()
+    assert r.returncode == 0, r.stderr
+    db = tmp_path / "client" / "fleet.duckdb"
+    assert not any((tmp_path / "workers").iterdir())
+    assert q(db, "select count(*) from samples") == [(1200,)] and _samples_whole(db)
