@@ -32,7 +32,7 @@ from pipeline.ingest.trips import ProcessedTrip, process_trip, split_trips
 from pipeline.parallel import ExecutorConfig, FileTask
 from pipeline.store import db as store
 from pipeline.store import writes
-from pipeline.store.paths import samples_dir
+from pipeline.store.paths import claim_folders, samples_dir
 
 log = logging.getLogger(__name__)
 
@@ -292,8 +292,10 @@ def ingest(
     only when it changes, or with ``retry_quarantined`` (after an upgrade of
     the readers, say).
 
-    Raises ``store.DatabaseLocked`` when another writer holds the database and
-    ``FileNotFoundError`` when ``source_dir`` does not exist.
+    Raises ``store.DatabaseLocked`` when another writer holds the database,
+    ``FileNotFoundError`` when ``source_dir`` does not exist and
+    ``store.paths.FolderTaken`` (a ``ValueError``) when the folders of ``db_path``
+    belong to another database file beside it.
     """
     # absolute, so that a file is one row of source_files however the folder was named (a
     # relative path from another working directory re-read every file as new)
@@ -305,6 +307,7 @@ def ingest(
         raise FileNotFoundError(f"{source_dir}: no such file or directory")
     discover, _, read_vehicles = _reader(source)
     progress = sys.stderr.isatty() if progress is None else progress
+    claim_folders(db_path, create=True)  # before the lock, so that a refused --db leaves no <name>.lock behind
     with store.writer_lock(db_path, lock_timeout_s):
         store.cleanup_stale_temporaries(db_path)
         state = writes.load_state(db_path)

@@ -13,7 +13,7 @@ import polars as pl
 from pipeline.diagnose.terms import TERM_BY_EFFECT
 from pipeline.schema import DIAGNOSED_COLUMNS
 from pipeline.store import db as store
-from pipeline.store.paths import diagnosed_dir
+from pipeline.store.paths import claim_folders, diagnosed_dir
 
 
 def report_dict(d) -> dict:
@@ -185,6 +185,7 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
     old diagnosis or the new one, never a mix, and never loses its files.
     """
     db_path = Path(db_path).resolve()  # the file a symlink names: publish replaces it, not the link
+    claim_folders(db_path)
     diagnosed_at = dt.datetime.now(dt.UTC)
     rows = [
         {

@@ -49,7 +49,7 @@ from pipeline.models.speed_scale import (
 )
 from pipeline.schema import unique_trip_keys
 from pipeline.store import db as store
-from pipeline.store.paths import predictions_dir
+from pipeline.store.paths import claim_folders, predictions_dir
 from pipeline.store.sample_files import require_samples
 
 log = logging.getLogger(__name__)
@@ -304,6 +304,7 @@ def fit(db_path: Path, folds: int = 5, identify: str = "missing", lock_timeout_s
     db_path = Path(db_path).resolve()  # the file a symlink names: publish replaces it, not the link
     if not db_path.exists():  # before the lock, which would leave a stray .lock file beside nothing
         raise FileNotFoundError(f"{db_path}: no such database (run `evpipe ingest SOURCE --db {db_path}` first)")
+    claim_folders(db_path)
     with store.writer_lock(db_path, lock_timeout_s):
         con = store.connect_readonly(db_path)
         try:

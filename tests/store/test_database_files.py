@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import stat
 import subprocess
 import sys
@@ -11,11 +12,64 @@ import pytest
 
 from pipeline import run
 from pipeline.models.fit import fit
-from tests.store.test_ingest_e2e import q, write_fleet
+from pipeline.store.paths import FOLDER_MARKER, FolderTaken, predictions_dir, samples_dir
+from pipeline.store.query import run_checks
+from tests.store.test_ingest_e2e import EVPIPE, q, write_fleet
 
 
 def _samples_whole(db) -> bool:
     return q(db, "select sum(n_samples) = (select count(*) from samples) from trips") == [(True,)]
+
+
+@pytest.mark.parametrize("other_name", ["fleet.db", "fleet"])
+def test_a_database_named_like_another_is_refused_and_leaves_its_samples_alone(tmp_path, other_name):
+    """fleet.duckdb, fleet.db and fleet would share fleet.samples/: the second is refused, naming both files."""
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(write_fleet(tmp_path / "a", n_files=2), db, progress=False)
+    other = tmp_path / other_name
+    with pytest.raises(FolderTaken, match=rf"{other}: its folder {samples_dir(db)} belongs to the database {db} .*pick another name"):
+        run.ingest(write_fleet(tmp_path / "b", n_files=1), other, progress=False)
+    assert not other.exists() and not other.with_name(other.name + ".lock").exists()
+    assert q(db, "select count(*) from samples") == [(1200,)] and _samples_whole(db)  # the trial's ingest deleted them all
+
+    r = subprocess.run([*EVPIPE, "ingest", str(tmp_path / "b"), "--db", str(other), "--no-progress"], capture_output=True, text=True)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "pick another name" in r.stderr and "Traceback" not in r.stderr
+    assert _samples_whole(db)
+
+
+def test_a_folder_from_before_the_marker_is_adopted_by_its_database_not_by_a_new_one(tmp_path):
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(write_fleet(tmp_path / "a", n_files=2), db, progress=False)
+    for folder in (samples_dir(db), predictions_dir(db)):
+        (folder / FOLDER_MARKER).unlink()  # as an older evpipe left them
+    with pytest.raises(FolderTaken, match=rf"belongs to the database {db}"):
+        run.ingest(write_fleet(tmp_path / "b", n_files=1), tmp_path / "fleet.db", progress=False)
+    run.ingest(tmp_path / "a", db, progress=False)
+    assert (samples_dir(db) / FOLDER_MARKER).read_text().strip() == "fleet.duckdb"
+    assert (predictions_dir(db) / FOLDER_MARKER).read_text().strip() == "fleet.duckdb"
+    assert _samples_whole(db)
+
+
+def test_a_database_copied_or_moved_with_its_folders_keeps_working(tmp_path):
+    """The marker names the file, not its path: a copy under another name beside it, or a move, is no clash."""
+    src = write_fleet(tmp_path / "logs", n_files=2)
+    db = tmp_path / "a" / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    fit(db, folds=2)
+    copy = db.with_name("archive.duckdb")
+    shutil.copyfile(db, copy)
+    for folder in (samples_dir, predictions_dir):
+        shutil.copytree(folder(db), folder(copy))
+    moved = tmp_path / "b" / "fleet.duckdb"
+    shutil.copytree(db.parent, moved.parent)
+    write_fleet(tmp_path / "more", n_files=3)
+    for target in (copy, moved, db):
+        s = run.ingest(tmp_path / "more", target, progress=False)
+        assert s.files_ingested == 3, target
+        fit(target, folds=2)
+        assert _samples_whole(target) and all(n == 0 for n in run_checks(target).values()), target
+        assert q(target, "select count(*) > 0 from sample_predictions") == [(True,)]
+    assert (samples_dir(copy) / FOLDER_MARKER).read_text().strip() == "archive.duckdb"
 
 
 def test_a_publish_keeps_the_files_mode_group_and_owner(tmp_path):
