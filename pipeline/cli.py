@@ -56,7 +56,7 @@ def _cmd_ingest(args) -> int:
             # an interrupted batch was never published: the database is the last whole batch
             print("evpipe ingest: stopped" + (" (SIGTERM)" if got else ""), file=sys.stderr)
             return 143 if got else 130
-        except (FileNotFoundError, ValueError) as exc:
+        except (FileNotFoundError, ValueError, run.IngestFailed) as exc:
             print(f"evpipe ingest: {exc}", file=sys.stderr)
             return run.EXIT_FAILED
     try:
@@ -73,7 +73,7 @@ def _cmd_ingest(args) -> int:
     except DatabaseLocked as exc:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
         return run.EXIT_LOCKED
-    except (FileNotFoundError, ValueError) as exc:
+    except (FileNotFoundError, ValueError, run.IngestFailed) as exc:
         print(f"evpipe ingest: {exc}", file=sys.stderr)
         return run.EXIT_FAILED
     print(run.format_summary(summary, Path(args.db)))

@@ -134,11 +134,12 @@ def _pool(config: ExecutorConfig, args: tuple):
         return
     from distributed import Client, LocalCluster
 
-    # distributed's INFO lines (workers starting, the cluster's address) would fill a cron log;
-    # they show with -v like the rest (the CLI sets the root level)
+    # distributed's INFO lines (workers starting, the cluster's address) would fill a cron log, and
+    # a scheduler lost mid-run logs 60 lines of tracebacks before the one-line message the run
+    # ends with; they show with -v like the rest (the CLI sets the root level)
     if logging.getLogger().getEffectiveLevel() > logging.INFO:
-        for name in ("distributed", "distributed.core", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.http.proxy"):
-            logging.getLogger(name).setLevel(logging.WARNING)
+        for name in ("distributed", "distributed.core", "distributed.client", "distributed.scheduler", "distributed.nanny", "distributed.worker", "distributed.http.proxy"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     cluster = None
     if config.scheduler:
         try:

@@ -15,9 +15,11 @@ The flow for one run, in order:
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import logging
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -293,9 +295,10 @@ def ingest(
     the readers, say).
 
     Raises ``store.DatabaseLocked`` when another writer holds the database,
-    ``FileNotFoundError`` when ``source_dir`` does not exist and
-    ``store.paths.FolderTaken`` (a ``ValueError``) when the folders of ``db_path``
-    belong to another database file beside it.
+    ``FileNotFoundError`` when ``source_dir`` does not exist, ``ValueError`` for a
+    ``db_path`` that cannot be a database (a directory; a name whose folders
+    another database file owns, ``store.paths.FolderTaken``) and ``IngestFailed``
+    when the environment fails the run (disk full, no permission, a worker lost).
     """
     # absolute, so that a file is one row of source_files however the folder was named (a
     # relative path from another working directory re-read every file as new)
@@ -307,14 +310,17 @@ def ingest(
         raise FileNotFoundError(f"{source_dir}: no such file or directory")
     discover, _, read_vehicles = _reader(source)
     progress = sys.stderr.isatty() if progress is None else progress
-    claim_folders(db_path, create=True)  # before the lock, so that a refused --db leaves no <name>.lock behind
-    with store.writer_lock(db_path, lock_timeout_s):
+    failures = _NamedFailures(db_path)
+    with failures:  # before the lock, so that a refused --db leaves no <name>.lock behind
+        _check_database_file(db_path)
+        claim_folders(db_path, create=True)
+    with failures, store.writer_lock(db_path, lock_timeout_s):
         store.cleanup_stale_temporaries(db_path)
         state = writes.load_state(db_path)
         removed = writes.remove_orphan_samples(db_path, state)
         if removed:
             log.info("removed %d unreferenced sample files", removed)
-        run_id = state.next_run_id
+        run_id = failures.run_id = state.next_run_id
         summary = RunSummary(run_id)
         started = dt.datetime.now(dt.UTC)
         files = discover(source_dir)
@@ -432,6 +438,84 @@ def ingest(
                 pending_samples = 0
         flush(final=True)
     return summary
+
+
+class IngestFailed(Exception):
+    """The environment failed the run (disk full, no permission, a worker lost): one line, naming what and where."""
+
+
+def _check_database_file(db_path: Path) -> None:
+    """Refuse a ``--db`` that cannot be a database file, before anything is created beside it."""
+    if db_path.is_dir():
+        raise ValueError(f"{db_path}: is a directory, not a database file; pass a file name, e.g. --db {db_path / 'fleet.duckdb'}")
+    folder = next((p for p in db_path.parents if p.exists()), None)
+    if folder is not None and not folder.is_dir():
+        raise ValueError(f"{db_path}: {folder} is a file, not a folder")
+    if folder is not None and not os.access(folder, os.W_OK | os.X_OK):
+        raise IngestFailed(f"{db_path}: cannot write in the folder {folder} (permission denied); the writer creates the database, its lock and its folders there")
+
+
+def failure_message(exc: BaseException, db_path: Path) -> str | None:
+    """One line for an environment failure of a run; None for anything else (a bug, whose traceback is wanted)."""
+    from concurrent.futures import CancelledError
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        return f"{db_path}: a worker process of the pool ended abruptly (killed, or out of memory?); the batches published before it are kept; run again"
+    if type(exc).__module__.startswith("distributed") or isinstance(exc, CancelledError):
+        return f"{db_path}: the Dask cluster failed during the run (scheduler or worker lost: {type(exc).__name__}); the batches published before it are kept; run again"
+    if isinstance(exc, FileNotFoundError):
+        return None  # said as it is by the CLI
+    if isinstance(exc, OSError):
+        return f"{db_path}: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+    # DuckDB and polars wrap the system's error in their own: 'Could not write file "<path>": File
+    # too large' (DuckDB names the file), '... No space left on device (os error 28)' (polars does not)
+    text = str(exc)
+    if m := re.search(r'Could not \w+ file "[^"]*": [^\n]+', text):
+        return f"{db_path}: {m.group(0)}"
+    if m := re.search(r"\(os error (\d+)\)", text):
+        return f"{db_path}: cannot write its samples ({samples_dir(db_path)}): {os.strerror(int(m.group(1)))}"
+    if text.startswith("IO Error"):
+        return f"{db_path}: {text.splitlines()[0]}"
+    return None
+
+
+class _NamedFailures:
+    """Turns an environment failure inside its block into ``IngestFailed``; a run already listed is marked failed.
+
+    A published batch lists the run as ``running``; a later run would relabel
+    it ``interrupted``, but the cause is known here. The mark costs one publish
+    and is given up if it fails too (on a full disk, say).
+    """
+
+    def __init__(self, db_path: Path):
+        self.db_path, self.run_id = db_path, None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is None or not isinstance(exc, Exception) or isinstance(exc, (store.DatabaseLocked, IngestFailed)):
+            return False
+        if self.run_id is not None:
+            _mark_failed(self.db_path, self.run_id)
+        message = failure_message(exc, self.db_path)
+        if message is None:
+            return False
+        log.debug("%s", message, exc_info=exc)
+        raise IngestFailed(message) from exc
+
+
+def _mark_failed(db_path: Path, run_id: int) -> None:
+    with contextlib.suppress(Exception):
+        con = store.connect_readonly(db_path)
+        try:
+            listed = con.execute("select count(*) from ingestion_runs where run_id = ? and status = 'running'", [run_id]).fetchone()[0]
+        finally:
+            con.close()
+        if listed:
+            with store.writer_lock(db_path), store.publish(db_path) as wcon:
+                wcon.execute("update ingestion_runs set status = 'failed', finished_at = now() where run_id = ?", [run_id])
 
 
 def watch(

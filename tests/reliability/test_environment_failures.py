@@ -1,0 +1,152 @@
+"""Failures of the environment end `evpipe ingest` with exit 1 and one line naming what failed and where.
+
+Each used to end in a raw traceback (a polars ``ComputeError``, ``BrokenProcessPool``,
+60 lines of distributed's tracebacks, ...). Real processes, real limits: a
+directory as ``--db``, a database folder that is a file, a file-size limit
+(``RLIMIT_FSIZE``, the disk full as a process sees it), a pool worker killed,
+a Dask scheduler killed.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import resource
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline import run
+from tests.reliability.helpers import large_fleet, q
+
+EVPIPE = str(Path(sys.executable).parent / "evpipe")
+
+
+def _ingest(src: Path, db: Path, *extra: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([EVPIPE, "ingest", str(src), "--db", str(db), "--no-progress", *extra], capture_output=True, text=True, timeout=300, **kw)
+
+
+def _one_line(r: subprocess.CompletedProcess, *words: str) -> None:
+    assert r.returncode == run.EXIT_FAILED, r.stderr
+    assert r.stderr.startswith("evpipe ingest: ") and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    for w in words:
+        assert w in r.stderr, (w, r.stderr)
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory) -> Path:
+    return large_fleet(tmp_path_factory.mktemp("env") / "logs", n_files=40, n_rows=300)
+
+
+def test_a_directory_as_db_is_refused_before_anything_is_created(fleet, tmp_path):
+    folder = tmp_path / "dirdb"
+    folder.mkdir()
+    _one_line(_ingest(fleet, folder), f"{folder}: is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dirdb"] and not any(folder.iterdir())  # no dirdb.lock
+
+
+def test_a_db_folder_that_is_a_file_is_one_line(fleet, tmp_path):
+    (tmp_path / "notes").write_text("")
+    _one_line(_ingest(fleet, tmp_path / "notes" / "fleet.duckdb"), "notes is a file, not a folder")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in any folder (and another user cannot run this interpreter here)")
+def test_a_db_folder_that_cannot_be_written_is_one_line(fleet, tmp_path):
+    locked = tmp_path / "ro"
+    locked.mkdir(mode=0o555)
+    _one_line(_ingest(fleet, locked / "fleet.duckdb"), f"cannot write in the folder {locked} (permission denied)")
+    assert not any(locked.iterdir())
+
+
+def _file_size_limit(limit_bytes: int):
+    def apply():
+        # a write past the limit fails with EFBIG, as one on a full disk with ENOSPC (the signal
+        # that would kill the process instead is ignored, and SIG_IGN survives the exec)
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return apply
+
+
+@pytest.mark.parametrize(("limit_bytes", "where"), [(20_000, "cannot write its samples"), (400_000, "Could not write file")])
+def test_a_write_the_disk_refuses_is_one_line(fleet, tmp_path, limit_bytes, where):
+    """Small: the first samples file (polars) is refused; larger: the database's checkpoint (DuckDB)."""
+    db = tmp_path / "fleet.duckdb"
+    r = _ingest(fleet, db, preexec_fn=_file_size_limit(limit_bytes))
+    _one_line(r, str(db), where, "File too large")
+
+
+def test_a_failure_after_a_published_batch_marks_the_run_failed(fleet, tmp_path):
+    db = tmp_path / "fleet.duckdb"
+
+    def disk_full(batch_n: int) -> None:
+        if batch_n == 2:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(db.with_name("fleet.samples")))
+
+    with pytest.raises(run.IngestFailed, match=rf"{db}: No space left on device: .*fleet\.samples"):
+        run.ingest(fleet, db, batch_files=5, on_batch=disk_full, progress=False)
+    assert q(db, "select run_id, status, finished_at is not null from ingestion_runs") == [(1, "failed", True)]
+    assert q(db, "select count(*) from trips") == [(20,)]  # the two batches published stay
+    s = run.ingest(fleet, db, progress=False)
+    assert s.files_ingested == 30 and q(db, "select status from ingestion_runs order by run_id") == [("failed",), ("ok",)]
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def test_a_pool_worker_killed_is_one_line(fleet, tmp_path):
+    proc = subprocess.Popen([EVPIPE, "ingest", str(fleet), "--db", str(tmp_path / "fleet.duckdb"), "--no-progress", "--executor", "processes", "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline, killed = time.monotonic() + 120, None
+    while killed is None and proc.poll() is None and time.monotonic() < deadline:
+        for child in _children(proc.pid):
+            try:
+                cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+            except FileNotFoundError:
+                continue
+            if b"spawn_main" in cmdline:  # a pool worker (not the resource tracker)
+                os.kill(child, signal.SIGKILL)
+                killed = child
+                break
+        time.sleep(0.02)
+    out, err = proc.communicate(timeout=300)
+    assert killed is not None, err
+    _one_line(subprocess.CompletedProcess(proc.args, proc.returncode, out, err), "a worker process of the pool ended abruptly")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_dask_scheduler_that_dies_mid_run_is_one_line(fleet, tmp_path):
+    pytest.importorskip("distributed")
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"], **quiet)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"], **quiet)
+    db = tmp_path / "fleet.duckdb"
+    try:
+        proc = subprocess.Popen([EVPIPE, "ingest", str(fleet), "--db", str(db), "--no-progress", "--executor", "dask", "--scheduler", address, "--batch-files", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        deadline = time.monotonic() + 120
+        while not db.exists() and proc.poll() is None and time.monotonic() < deadline:  # the first batch is published
+            time.sleep(0.05)
+        scheduler.kill()
+        out, err = proc.communicate(timeout=300)
+    finally:
+        scheduler.kill()
+        worker.kill()
+        scheduler.wait()
+        worker.wait()
+    assert db.exists(), err
+    _one_line(subprocess.CompletedProcess(proc.args, proc.returncode, out, err), "the Dask cluster failed during the run")
+    assert q(db, "select status from ingestion_runs") == [("failed",)]
