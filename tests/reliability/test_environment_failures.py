@@ -12,10 +12,12 @@ from __future__ import annotations
 import errno
 import os
 import resource
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -55,12 +57,21 @@ def test_a_db_folder_that_is_a_file_is_one_line(fleet, tmp_path):
     _one_line(_ingest(fleet, tmp_path / "notes" / "fleet.duckdb"), "notes is a file, not a folder")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in any folder (and another user cannot run this interpreter here)")
-def test_a_db_folder_that_cannot_be_written_is_one_line(fleet, tmp_path):
-    locked = tmp_path / "ro"
-    locked.mkdir(mode=0o555)
-    _one_line(_ingest(fleet, locked / "fleet.duckdb"), f"cannot write in the folder {locked} (permission denied)")
-    assert not any(locked.iterdir())
+@pytest.mark.skipif(os.geteuid() == 0 and not shutil.which("setpriv"), reason="root writes in any folder: needs setpriv to run as another user")
+def test_a_db_folder_that_cannot_be_written_is_one_line():
+    # outside pytest's folder, which only root may enter: the job's user must reach the logs
+    root = Path(tempfile.mkdtemp(prefix="evpipe-ro-"))
+    try:
+        os.chmod(root, 0o755)
+        src = large_fleet(root / "logs", n_files=1, n_rows=300)
+        locked = root / "ro"
+        locked.mkdir(mode=0o555)
+        as_job_user = ["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups"] if os.geteuid() == 0 else []  # root writes anywhere
+        r = subprocess.run([*as_job_user, EVPIPE, "ingest", str(src), "--db", str(locked / "fleet.duckdb"), "--no-progress"], capture_output=True, text=True, timeout=300)
+        _one_line(r, f"cannot write in the folder {locked} (permission denied)")
+        assert not any(locked.iterdir())
+    finally:
+        shutil.rmtree(root)
 
 
 def _file_size_limit(limit_bytes: int):
