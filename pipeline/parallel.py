@@ -133,8 +133,18 @@ def _pool(config: ExecutorConfig, args: tuple):
         # Set for the pool's whole life, as workers are spawned on demand; the parent's own
         # polars pool already exists and does not read it again.
         with _environ("POLARS_MAX_THREADS", _worker_polars_threads(config)):
-            with ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            pool = ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn"))
+            try:
                 yield (lambda fn, task: pool.submit(fn, task, *args)), (lambda fut: fut.result())
+            except BaseException:
+                # a pool that broke (a worker killed) or a run that failed: the workers left are
+                # killed, not waited for; shutdown(wait=True) joined an idle worker of a broken
+                # pool for ever (an ingest hung 10 minutes after one worker was SIGKILLed)
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.kill()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown(wait=True)
         return
     from distributed import Client, LocalCluster
 
