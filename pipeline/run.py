@@ -405,6 +405,11 @@ def ingest(
             log.info("removed %d unreferenced sample files", removed)
         run_id = failures.run_id = state.next_run_id
         summary = RunSummary(run_id)
+        if state.missing_samples:
+            keys = ", ".join(f"{v}/{t}" for v, t in state.missing_samples[:5]) + (", ..." if len(state.missing_samples) > 5 else "")
+            note = f"samples_file_missing: {_n(len(state.missing_samples), 'trip')} had no samples file ({keys}): read again from {'its' if len(state.missing_samples) == 1 else 'their'} log files where they are still there"
+            log.warning("%s", note)
+            summary.messages.append(note)
         started = dt.datetime.now(dt.UTC)
         # what could not be listed (a folder this user may not read) and the paths walked once for
         # two (symlinks); discover lists the same tree, for its own kind of file

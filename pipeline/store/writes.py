@@ -23,6 +23,7 @@ class StoreState:
     quarantined_files: set[str] = field(default_factory=set)  # files whose last ingestion quarantined them
     removed_files: set[str] = field(default_factory=set)  # files gone from their folder at an earlier run
     read_with: dict[str, str] = field(default_factory=dict)  # file -> the --source of the run that last read it
+    missing_samples: list[tuple[str, str]] = field(default_factory=list)  # trips whose samples file is gone: read again
 
 
 def load_state(db_path: Path) -> StoreState:
@@ -35,14 +36,23 @@ def load_state(db_path: Path) -> StoreState:
             "select f.source_file, f.size_bytes, f.mtime_ns, f.file_digest, f.status, r.source "
             "from source_files f left join ingestion_runs r on r.run_id = f.last_run_id"
         ).fetchall()
-        rows = con.execute("select vehicle_id, trip_id, content_hash, samples_file from trips").fetchall()
+        rows = con.execute("select vehicle_id, trip_id, content_hash, samples_file, source_file from trips").fetchall()
     finally:
         con.close()
     files = {p: (s, m, d) for p, s, m, d, _, _ in file_rows}
+    # A trip whose samples file is gone (a month folder archived, a copy made without it) is read
+    # again from its log: its file is no longer "unchanged", and its stored hash no longer matches,
+    # so the run replaces it. The error fit gives for it says to re-ingest, which did nothing.
+    folder = samples_dir(db_path)
+    missing = [(v, t, f) for v, t, _, sf, f in rows if sf and not (folder / sf).is_file()]
+    for _, _, f in missing:
+        files.pop(f, None)
+    gone = {(v, t) for v, t, _ in missing}
+    trips = {(v, t): (h if (v, t) not in gone else f"missing:{h}") for v, t, h, _, _ in rows}
     quarantined = {p for p, *_, status, _ in file_rows if status == "quarantined"}
     removed = {p for p, *_, status, _ in file_rows if status == "removed"}
     read_with = {p: src for p, *_, src in file_rows if src is not None}
-    return StoreState(int(run), files, {(v, t): h for v, t, h, _ in rows}, {f for *_, f in rows}, quarantined, removed, read_with)
+    return StoreState(int(run), files, trips, {sf for _, _, _, sf, _ in rows}, quarantined, removed, read_with, sorted(gone))
 
 
 def remove_orphan_samples(db_path: Path, state: StoreState) -> int:

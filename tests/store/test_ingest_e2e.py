@@ -508,3 +508,24 @@ def test_a_lock_held_by_something_else_does_not_name_an_ended_pid_as_running(tmp
         with pytest.raises(DatabaseLocked, match=r"another process holds the lock .*not an evpipe writer: the last one, pid 999999999, has ended"):
             with writer_lock(db):
                 pass
+
+
+def test_a_trip_whose_samples_file_is_gone_is_read_again_from_its_log(tmp_path):
+    """A trial archived a month of samples: fit refused the database and said to re-ingest from
+    the logs, and the ingest did nothing (every file unchanged)."""
+    from pipeline.models.fit import fit
+    from pipeline.store.paths import samples_dir
+
+    src = write_fleet(tmp_path / "logs", n_files=3)
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    (vehicle, trip, rel), *_ = q(db, "select vehicle_id, trip_id, samples_file from trips order by 1, 2")
+    (samples_dir(db) / rel).unlink()
+    with pytest.raises(FileNotFoundError, match="re-ingested from its logs"):
+        fit(db)
+    s = run.ingest(src, db, progress=False)
+    assert (s.trips_replaced, s.files_ingested) == (1, 1), s
+    assert any(m.startswith("samples_file_missing: 1 trip had no samples file") and f"{vehicle}/{trip}" in m for m in s.messages), s.messages
+    assert q(db, f"select count(*) from samples where vehicle_id = '{vehicle}' and trip_id = '{trip}'")[0][0] > 0
+    fit(db)
+    assert run.ingest(src, db, progress=False).files_unchanged == 3  # and then all is as before
