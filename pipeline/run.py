@@ -669,7 +669,8 @@ def watch(
 
     Returns the exit status of the last round, as a single ``ingest`` would give it (0, 3, or
     75 when the round was skipped because another writer held the lock, 1 when the source
-    folder was missing or could not be read: the rounds go on).
+    folder was missing or could not be read or the environment failed the round, a full disk
+    say: the rounds go on).
     """
     n, code = 0, EXIT_OK
     while max_runs is None or n < max_runs:
@@ -683,6 +684,9 @@ def watch(
             code = EXIT_LOCKED
         except SourceUnavailable as exc:  # a share unmounted for a while: the next round may find it (this one ended the watch)
             report(f"skipped this round: {exc}; trying again in {every_s:g} s")
+            code = EXIT_FAILED
+        except IngestFailed as exc:  # a full disk, a lost worker: what failed is published no further, the next round may pass
+            report(f"this round failed: {exc}; trying again in {every_s:g} s")
             code = EXIT_FAILED
         n += 1
         if max_runs is not None and n >= max_runs:

@@ -161,3 +161,13 @@ def test_a_dask_scheduler_that_dies_mid_run_is_one_line(fleet, tmp_path):
     assert db.exists(), err
     _one_line(subprocess.CompletedProcess(proc.args, proc.returncode, out, err), "the Dask cluster failed during the run")
     assert q(db, "select status from ingestion_runs") == [("failed",)]
+
+
+def test_watch_goes_on_after_a_round_the_disk_refuses(fleet, tmp_path):
+    """`--watch` ended at the first IngestFailed (a full disk for a while ended the watcher)."""
+    db = tmp_path / "fleet.duckdb"
+    r = _ingest(fleet, db, "--watch", "--every", "1", "--max-runs", "2", preexec_fn=_file_size_limit(20_000))
+    assert r.returncode == run.EXIT_FAILED, r.stderr
+    rounds = [line for line in (r.stdout + r.stderr).splitlines() if line.startswith("this round failed: ")]
+    assert len(rounds) == 2 and "File too large" in rounds[0] and "trying again in 1 s" in rounds[0], r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
