@@ -289,6 +289,8 @@ def flip_inverted_sign(speed_kmh: np.ndarray) -> tuple[np.ndarray, CleaningEvent
 
 def gps_travel_m(lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> float:
     """Distance the GPS fixes travel [m], as chords between fixes ``GPS_CHORD_S`` apart (0 without fixes)."""
+    from pipeline.derive.kinematics import EARTH_RADIUS_M  # (derive.kinematics imports this module)
+
     ok = np.isfinite(lat_deg) & np.isfinite(lon_deg)
     if ok.sum() < 2:
         return 0.0
@@ -296,9 +298,9 @@ def gps_travel_m(lat_deg: np.ndarray, lon_deg: np.ndarray, t_s: np.ndarray) -> f
     ends = np.searchsorted(t, np.arange(t[0], t[-1], GPS_CHORD_S), side="left")
     ends = np.unique(np.append(ends, len(t) - 1))
     a, b = ends[:-1], ends[1:]
-    # haversine on a 6371 km sphere
+    # haversine on the sphere the GPS speed check uses
     h = np.sin((lat[b] - lat[a]) / 2) ** 2 + np.cos(lat[a]) * np.cos(lat[b]) * np.sin((lon[b] - lon[a]) / 2) ** 2
-    chord = 2 * 6_371_000.0 * np.arcsin(np.sqrt(np.clip(h, 0, 1)))
+    chord = 2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0, 1)))
     # a fix that jumps faster than any car (multipath, a corrupt column) travels nothing
     possible = chord <= MAX_SPEED_KMH / 3.6 * np.maximum(t[b] - t[a], 1e-9)
     return float(np.sum(chord[possible]))

@@ -75,8 +75,6 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     enough = n_windows >= SPEED_SCALE_MIN_WINDOWS
     if enough and abs(scale / MPH_KMH - 1.0) <= MPH_TOLERANCE:
         # the unit, caught over the whole trip: every speed was logged in miles per hour
-        frame = with_series(frame, speed_mps=frame["speed_mps"] * MPH_KMH, speed_kmh=frame["speed_kmh"] * MPH_KMH, accel_mps2=frame["accel_mps2"] * MPH_KMH)
-        v = frame["speed_mps"].to_numpy()
         applied = MPH_KMH
         events.append(
             CleaningEvent(
@@ -102,8 +100,6 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
     elif enough and abs(scale - 1.0) >= SPEED_SCALE_TOLERANCE:
         # speed, acceleration and so distance and grade follow the tyre radius the logger assumed:
         # all are put on GPS distance (speed_raw_kmh keeps what the log said)
-        frame = with_series(frame, speed_mps=frame["speed_mps"] * scale, speed_kmh=frame["speed_kmh"] * scale, accel_mps2=frame["accel_mps2"] * scale)
-        v = frame["speed_mps"].to_numpy()
         applied = scale
         events.append(
             CleaningEvent(
@@ -112,6 +108,9 @@ def derive_trip(frame: pl.DataFrame) -> DerivedTrip:
                 f"(a tyre radius other than the logger assumes): speed and acceleration scaled by {scale:.4f}",
             )
         )
+    if applied != 1.0:  # a unit or a tyre: speed and acceleration by one factor
+        frame = with_series(frame, speed_mps=frame["speed_mps"] * applied, speed_kmh=frame["speed_kmh"] * applied, accel_mps2=frame["accel_mps2"] * applied)
+        v = frame["speed_mps"].to_numpy()
     d = distance_m(v, dt)
     alt = _float_nan(frame["altitude_m"])
     g = grade_by_segment(d, alt, frame["segment_id"].to_numpy())
