@@ -134,6 +134,12 @@ def _pool(config: ExecutorConfig, args: tuple):
         # polars pool already exists and does not read it again.
         with _environ("POLARS_MAX_THREADS", _worker_polars_threads(config)):
             pool = ProcessPoolExecutor(max_workers=config.n_workers, mp_context=multiprocessing.get_context("spawn"))
+            # all workers start with the first task, not one per task: a worker spawned while the
+            # pool's manager thread handles a dead one changes the dict that thread iterates, and
+            # CPython 3.11 then prints a RuntimeError traceback beside the run's one-line message
+            # (seen on CI; the race of bpo-43498). Private, so only where it exists.
+            if hasattr(pool, "_safe_to_dynamically_spawn_children"):
+                pool._safe_to_dynamically_spawn_children = False
             try:
                 yield (lambda fn, task: pool.submit(fn, task, *args)), (lambda fut: fut.result())
             except BaseException:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import logging
+import os
 from pathlib import Path
 
 import polars as pl
@@ -116,3 +117,9 @@ class LogCapture(logging.Handler):
         logger = logging.getLogger("pipeline")
         logger.removeHandler(self)
         logger.setLevel(self._old_level)
+
+
+
+def worker_pid(task: int) -> int:
+    """A pool task that says which worker process ran it."""
+    return os.getpid()

@@ -133,6 +133,30 @@ def test_a_pool_worker_killed_is_one_line(fleet, tmp_path):
     _one_line(subprocess.CompletedProcess(proc.args, proc.returncode, out, err), "a worker process of the pool ended abruptly")
 
 
+_POOL_RACE = """
+import os, signal
+from concurrent.futures.process import BrokenProcessPool
+from pipeline.parallel import ExecutorConfig, _pool
+from tests.reliability.helpers import worker_pid
+for trial in range(30):
+    try:
+        with _pool(ExecutorConfig("processes", 4), ()) as (submit, result):
+            os.kill(result(submit(worker_pid, 0)), signal.SIGKILL)
+            for task in range(200):  # the pool grows (or breaks) while the dead worker is handled
+                submit(worker_pid, task)
+    except BrokenProcessPool:
+        pass
+"""
+
+
+def test_a_worker_killed_while_the_pool_grows_prints_nothing_but_the_error():
+    # CPython 3.11's pool manager thread iterated its worker dict while a new worker was spawned
+    # into it and printed a RuntimeError traceback (CI, 1 run in ~10; here ~5 trials in 30)
+    r = subprocess.run([sys.executable, "-c", _POOL_RACE], capture_output=True, text=True, timeout=240, cwd=Path(__file__).parents[2])
+    assert r.returncode == 0, r.stderr
+    assert r.stderr == "", r.stderr
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
