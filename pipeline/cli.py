@@ -169,6 +169,20 @@ def _cmd_demo(args) -> int:
     return demo(Path(args.db), sample_dir=Path(args.data) if args.data else None, host=args.host, port=args.port, serve=not args.no_serve, report=print) or run.EXIT_OK
 
 
+def _environment_failure(command: str, exc: Exception, db: Path) -> int:
+    """Exit 1 with one line for a failure of the environment (a full disk, no permission); re-raise a bug."""
+    from pipeline.run import EXIT_FAILED, failure_message
+    from pipeline.store.paths import diagnosed_dir, predictions_dir
+
+    writing = f"its per-sample model outputs ({predictions_dir(db)}" + (f" or {diagnosed_dir(db)})" if command == "diagnose" else ")")
+    message = failure_message(exc, db, writing=writing)
+    if message is None:
+        raise exc
+    logging.getLogger(__name__).debug("%s", message, exc_info=exc)
+    print(f"evpipe {command}: {message}; the stored results are those of the last run that finished", file=sys.stderr)
+    return EXIT_FAILED
+
+
 def _cmd_fit(args) -> int:
     from pipeline.models.fit import fit
     from pipeline.store.db import DatabaseLocked
@@ -182,6 +196,8 @@ def _cmd_fit(args) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"evpipe fit: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:
+        return _environment_failure("fit", exc, Path(args.db))
     print(f"fit {out.fit_id}: {out.n_trips} trips ({out.n_trips_battery} with battery data), {out.n_samples} samples, " + (f"{out.n_folds}-fold by trip" if out.n_folds > 1 else "no folds: too few trips with battery data to hold one out"))
     for w in out.warnings:
         print(f"  note: {w}")
@@ -240,6 +256,8 @@ def _cmd_diagnose(args) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"evpipe diagnose: {exc}", file=sys.stderr)
         return 1
+    except Exception as exc:
+        return _environment_failure("diagnose", exc, db)
     try:
         if args.json:
             Path(args.json).write_text(_json.dumps(report, indent=2) + "\n")

@@ -590,8 +590,12 @@ def _check_database_file(db_path: Path) -> None:
         raise IngestFailed(f"{db_path}: cannot write in the folder {folder} (permission denied); the writer creates the database, its lock and its folders there")
 
 
-def failure_message(exc: BaseException, db_path: Path) -> str | None:
-    """One line for an environment failure of a run; None for anything else (a bug, whose traceback is wanted)."""
+def failure_message(exc: BaseException, db_path: Path, writing: str | None = None) -> str | None:
+    """One line for an environment failure of a run; None for anything else (a bug, whose traceback is wanted).
+
+    ``writing`` names what the command writes with polars, whose errors do not
+    name the file: the samples for an ingest, the predictions for a fit.
+    """
     from concurrent.futures import CancelledError
     from concurrent.futures.process import BrokenProcessPool
 
@@ -602,14 +606,14 @@ def failure_message(exc: BaseException, db_path: Path) -> str | None:
     if isinstance(exc, FileNotFoundError):
         return None  # said as it is by the CLI
     if isinstance(exc, OSError):
-        return f"{db_path}: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+        return f"{db_path}: {exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "") + (f" -> {exc.filename2}" if exc.filename2 else "")
     # DuckDB and polars wrap the system's error in their own: 'Could not write file "<path>": File
     # too large' (DuckDB names the file), '... No space left on device (os error 28)' (polars does not)
     text = str(exc)
     if m := re.search(r'Could not \w+ file "[^"]*": [^\n]+', text):
         return f"{db_path}: {m.group(0)}"
     if m := re.search(r"\(os error (\d+)\)", text):
-        return f"{db_path}: cannot write its samples ({samples_dir(db_path)}): {os.strerror(int(m.group(1)))}"
+        return f"{db_path}: cannot write {writing or f'its samples ({samples_dir(db_path)})'}: {os.strerror(int(m.group(1)))}"
     if text.startswith("IO Error"):
         return f"{db_path}: {text.splitlines()[0]}"
     return None

@@ -185,6 +185,13 @@ def cleanup_stale_temporaries(db_path: Path) -> list[Path]:
     return removed
 
 
+def _remove_temporary(tmp: Path) -> None:
+    """The private copy of a publish that failed, and its WAL (a checkpoint the disk refused leaves one)."""
+    for p in (tmp, tmp.with_name(tmp.name + ".wal")):
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+
+
 @contextlib.contextmanager
 def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
     """Open a private copy of the database for one batch; publish it atomically on success.
@@ -199,11 +206,19 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
         with contextlib.suppress(FileNotFoundError):
             stale.unlink()
     t0 = time.perf_counter()
-    if db_path.exists():
-        shutil.copyfile(db_path, tmp)
-    else:
-        _new_database(tmp)
-    con = duckdb.connect(str(tmp))
+    try:
+        if db_path.exists():
+            shutil.copyfile(db_path, tmp)
+        else:
+            _new_database(tmp)
+    except BaseException:
+        _remove_temporary(tmp)  # a copy the disk refused half-way stayed beside the database
+        raise
+    try:
+        con = duckdb.connect(str(tmp))
+    except BaseException:
+        _remove_temporary(tmp)
+        raise
     ok = False
     try:
         apply_schema(con)
@@ -224,10 +239,10 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
         with contextlib.suppress(Exception):
             if not ok:
                 con.execute("rollback")
-        con.close()
+        with contextlib.suppress(Exception):
+            con.close()
         if not ok:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
+            _remove_temporary(tmp)
     if db_path.exists():
         keep_access(db_path, tmp)
     _fsync_path(tmp)

@@ -92,6 +92,29 @@ def test_a_write_the_disk_refuses_is_one_line(fleet, tmp_path, limit_bytes, wher
     _one_line(r, str(db), where, "File too large")
 
 
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("ingested")
+    db = root / "db" / "fleet.duckdb"
+    assert _ingest(large_fleet(root / "logs", n_files=6, n_rows=300), db).returncode == 0
+    return db
+
+
+@pytest.mark.parametrize(("command", "limit_bytes", "where"), [("fit", 20_000, "cannot write its per-sample model outputs"), ("diagnose", 400_000, "File too large: ")])
+def test_a_fit_or_diagnosis_the_disk_refuses_is_one_line_and_leaves_nothing(ingested, tmp_path, command, limit_bytes, where):
+    """Small: the per-sample predictions (polars) are refused; larger: the database's private copy."""
+    db = tmp_path / "fleet.duckdb"
+    for p in ingested.parent.iterdir():
+        (shutil.copytree if p.is_dir() else shutil.copy2)(p, tmp_path / p.name)
+    before = q(db, "select count(*) from trips")
+    r = subprocess.run([EVPIPE, command, "--db", str(db)], capture_output=True, text=True, timeout=300, preexec_fn=_file_size_limit(limit_bytes))
+    assert r.returncode == run.EXIT_FAILED, r.stderr
+    line = r.stderr.splitlines()[-1]  # diagnose first says it runs the fit
+    assert line.startswith(f"evpipe {command}: {db}: ") and where in line and "File too large" in line and "Traceback" not in r.stderr, r.stderr
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no half copy, no WAL
+    assert q(db, "select count(*) from trips") == before and q(db, "select count(*) from fit_runs") == [(0,)]
+
+
 def test_a_failure_after_a_published_batch_marks_the_run_failed(fleet, tmp_path):
     db = tmp_path / "fleet.duckdb"
 
