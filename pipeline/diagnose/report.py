@@ -194,6 +194,7 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
             "heldout_before_mape_pct": f.before["trip_energy_mape_pct"], "heldout_before_power_rmse_w": f.before["power_rmse_w"],
             "heldout_after_mape_pct": f.after["trip_energy_mape_pct"], "heldout_after_power_rmse_w": f.after["power_rmse_w"],
             "improvement_pct": f.gain_pct, "null_improvement_pct": f.null_gain_pct, "p_value": f.p_value, "alternatives_json": json.dumps(f.alternatives),
+            "intervals_95pct_json": json.dumps(f.intervals), "improvement_by_vehicle_json": json.dumps(getattr(f, "by_vehicle", {})),
         }
         for f in d.findings
     ]
@@ -222,9 +223,16 @@ def store_report(db_path: Path, d, report: dict, summary: str, lock_timeout_s: f
                 con.unregister("_f")
         diag = pl.DataFrame([r for r in d.trip_rows if r["model"] == "diagnosed"], infer_schema_length=None)
         con.register("_p", diag.to_arrow())
-        con.execute("insert into trip_predictions (vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout) select vehicle_id, trip_id, model, energy_kwh_measured, energy_kwh_predicted, heldout from _p")
+        con.execute(
+            "insert into trip_predictions (vehicle_id, trip_id, model, fit_id, energy_kwh_measured, energy_kwh_predicted, heldout) "
+            "select vehicle_id, trip_id, model, ?, energy_kwh_measured, energy_kwh_predicted, heldout from _p",
+            [fit_id],
+        )
         con.unregister("_p")
-        con.execute("insert into diagnosis_runs values (?, ?, ?, ?, ?, ?)", [diagnosed_at, d.dataset, d.n_trips, len(d.findings), json.dumps(report), summary])
+        con.execute(
+            "insert into diagnosis_runs (diagnosed_at, dataset, n_trips, n_findings, report_json, summary_md, fit_id) values (?, ?, ?, ?, ?, ?, ?)",
+            [diagnosed_at, d.dataset, d.n_trips, len(d.findings), json.dumps(report), summary, fit_id],
+        )
     keep = {run_folder.name, _run_folder_name(previous) if previous is not None else None}
     for old in diagnosed_dir(db_path).glob("run_*"):
         if old.name not in keep:

@@ -16,7 +16,9 @@ create table if not exists diagnosis_findings (
     improvement_pct                 double,             -- held-out block SSE gain of the term
     null_improvement_pct            double,             -- the same for its scrambled null
     p_value                         double,
-    alternatives_json               varchar             -- confusable effects the data cannot tell apart
+    alternatives_json               varchar,            -- confusable effects the data cannot tell apart
+    intervals_95pct_json            varchar,            -- {parameter: [low, high]} (the JSON's evidence.intervals_95pct)
+    improvement_by_vehicle_json     varchar             -- {vehicle: held-out gain %} (evidence.improvement_by_vehicle)
 );
 
 -- diagnosis_locations: where the residual energy sits, before and after the findings.
@@ -43,5 +45,11 @@ create table if not exists diagnosis_runs (
     n_trips             integer,
     n_findings          integer,
     report_json         varchar,
-    summary_md          varchar
+    summary_md          varchar,
+    fit_id              bigint      -- the fit it diagnosed: the report is out of date once fit_runs has a later one
 );
+
+-- Databases made before these columns: added empty (their reports' JSON in diagnosis_runs has the content).
+alter table diagnosis_findings add column if not exists intervals_95pct_json varchar;
+alter table diagnosis_findings add column if not exists improvement_by_vehicle_json varchar;
+alter table diagnosis_runs add column if not exists fit_id bigint;

@@ -13,9 +13,15 @@ latest as (
         (select max(diagnosed_at) from diagnosis_runs) as diagnosed_at,
         (select max(fit_id) from fit_runs where finished_at is not null) as fit_id
 ),
+-- and only for trips that still have their 'diagnosed' row: an ingest that replaced or
+-- removed a trip's content deleted it (pipeline/store/writes.py)
+diagnosed as (
+    select vehicle_id, trip_id from trip_predictions where model = 'diagnosed'
+),
 final as (
     select f.*
     from files f
     semi join latest l on f.diagnosed_at = l.diagnosed_at and f.fit_id = l.fit_id
+    semi join diagnosed d on f.vehicle_id = d.vehicle_id and f.trip_id = d.trip_id
 )
 select * from final

@@ -442,6 +442,8 @@ def test_a_replaced_trip_loses_the_model_rows_of_its_old_content(tmp_path):
     """A trip shortened and ingested again kept its old trip_predictions: the bundled example
     query showed its new distance beside the old measured and predicted energy. Its model rows
     go with its content, until `evpipe fit` runs again; the other trips keep theirs."""
+    from pipeline.diagnose.report import markdown_summary, report_dict, store_report
+    from pipeline.diagnose.run import diagnose
     from pipeline.models.fit import fit
 
     src = tmp_path / "logs"
@@ -451,14 +453,23 @@ def test_a_replaced_trip_loses_the_model_rows_of_its_old_content(tmp_path):
     db = tmp_path / "fleet.duckdb"
     run.ingest(src, db)
     fit(db)
+    d = diagnose(db)
+    store_report(db, d, report_dict(d), markdown_summary(d))
     before = dict(q(db, "select trip_id, count(*) from trip_predictions group by 1"))
-    assert before == {f"t{i}": 3 for i in range(4)}
+    assert before == {f"t{i}": 4 for i in range(4)}  # baseline, regression, physics_residual, diagnosed
+    assert q(db, "select count(*) from trip_predictions where fit_id is distinct from 1") == [(0,)]  # 'diagnosed' rows too
+    assert q(db, "select fit_id from diagnosis_runs") == [(1,)]
+    per_sample = "select trip_id, count(*) from {} group by 1 order by 1"
+    assert q(db, per_sample.format("sample_predictions")) == q(db, per_sample.format("sample_diagnosed")) == [(f"t{i}", 900) for i in range(4)]
     make_trip(900, vehicle_id="v0", trip_id="t0", seed=0).head(600).write_parquet(src / "t0.parquet")
     assert run.ingest(src, db).trips_replaced == 1
-    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == {f"t{i}": 3 for i in range(1, 4)}
+    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == {f"t{i}": 4 for i in range(1, 4)}
     assert q(db, "select count(*) from trip_model_stats where trip_id = 't0'") == [(0,)]
+    # the per-sample views drop the old content's rows with its trip_predictions (they kept 900 of them)
+    assert q(db, per_sample.format("sample_predictions")) == q(db, per_sample.format("sample_diagnosed")) == [(f"t{i}", 900) for i in range(1, 4)]
     fit(db)
-    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == before
+    assert dict(q(db, "select trip_id, count(*) from trip_predictions group by 1")) == {f"t{i}": 3 for i in range(4)}
+    assert q(db, per_sample.format("sample_predictions")) == [("t0", 600)] + [(f"t{i}", 900) for i in range(1, 4)]
 
 
 def test_fit_on_a_database_whose_files_were_all_quarantined_says_so(tmp_path):
