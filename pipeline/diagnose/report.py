@@ -100,7 +100,9 @@ def markdown_summary(d) -> str:
     if getattr(d, "parameter_sources", None):
         lines.append(
             "Vehicle parameters not from the vehicle table (set by `evpipe fit`: identified from the data, or a default where the data could not "
-            "separate them; of these the diagnosis re-fits the constant aux power, Cr, CdA and both efficiencies beside every candidate, not the mass): "
+            "separate them; of these the diagnosis re-fits the constant aux power, Cr, CdA and both efficiencies beside every candidate, not the mass"
+            + ("" if getattr(d, "refit_identified", True) else "; here the findings below improve on the stored baseline only with these values as `fit` left them, so they stand without that re-fit")
+            + "): "
             + "; ".join(f"{vid}: {', '.join(items)}" for vid, items in d.parameter_sources.items())
             + "."
         )

@@ -144,6 +144,9 @@ class Diagnosis:
     # The stored fit the diagnosis compared with (its baseline): the report is stored only while
     # that fit still describes the stored trips (``report.store_report``).
     fit_id: int | None = None
+    # False when the findings improved on the stored baseline only with the identified
+    # parameters as `fit` left them (``_beat_the_stored_baseline``): the report says so
+    refit_identified: bool = True
 
 
 def _load(db_path: Path):
@@ -900,6 +903,9 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     if dropped_any:  # the thresholds at their best beside the findings that stay
         apply_moved(reprofiled(current, keep=True))
     sc_folds = sel.score(current, blocks, _scheme(current), n_trips)
+    refit_kept = True
+    if accepted:
+        current, sc_folds, refit_kept = _beat_the_stored_baseline(current, sc_folds, accepted, dropped, blocks, n_trips, metrics)
     # Rank = explains most: by what the final model loses on held-out trips without the term,
     # not by the order the greedy search took them in (a rolling-surface term accepted before
     # the powertrain loss it partly stood in for would otherwise stay first: matrix, seed 2).
@@ -1202,7 +1208,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     return Diagnosis(
         dataset=dataset or ingested_from, n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
-        near_misses=near_misses, parameter_sources=_parameter_sources(params), fit_id=fit_id,
+        near_misses=near_misses, parameter_sources=_parameter_sources(params), fit_id=fit_id, refit_identified=refit_kept,
     )
 
 
@@ -1324,6 +1330,42 @@ def _scheme_for(term, groups) -> str:
     return "halves" if term.per_trip else _scheme(groups)
 
 
+
+
+def _beat_the_stored_baseline(current: list, sc_final, accepted: list, dropped: list, blocks, n_trips: int, metrics) -> tuple[list, object, bool]:
+    """The findings must improve on the baseline as stored, not only on the base model.
+
+    Each candidate is judged beside the base model, which re-fits the parameters
+    identified from the data; where that re-fit itself loses on held-out trips,
+    a finding could gain on the base model and still leave the diagnosed model
+    worse than the stored baseline (a trial: a regen cutoff accepted at p 0.005,
+    held-out MAPE 1.70 -> 1.74 %, power RMSE 2218 -> 2226 W). The findings then
+    stand without the re-fit if they beat the stored baseline so; else none is
+    established, each said as a near miss. Mutates ``accepted`` and ``dropped``;
+    the flag says whether the re-fit stays.
+    """
+    scheme = _scheme(current)
+    sc_empty = sel.score([], blocks, scheme, n_trips)
+    gain = sel.gain_pct(sc_empty, sc_final)
+    if gain > sel.MIN_MARGIN_PCT:
+        return current, sc_final, True
+    no_base = [gg for gg in current if not gg.name.startswith("base:")]
+    sc_no_base = sel.score(no_base, blocks, _scheme(no_base), n_trips)
+    gain_no_base = sel.gain_pct(sel.score([], blocks, _scheme(no_base), n_trips), sc_no_base)
+    log.info("findings beside the re-fitted identified parameters: held-out gain over the stored baseline %.2f %%; without the re-fit %.2f %%", gain, gain_no_base)
+    if gain_no_base > sel.MIN_MARGIN_PCT:
+        return no_base, sc_no_base, False
+    before, after = metrics(sc_empty.pred), metrics(sc_final.pred)
+    why = (
+        f"beat its null beside the re-fitted parameters identified from the data, but the model with it did not improve on the stored baseline on held-out trips "
+        f"(MAPE {before['trip_energy_mape_pct']:.2f} -> {after['trip_energy_mape_pct']:.2f} %, power RMSE {before['power_rmse_w']:.0f} -> {after['power_rmse_w']:.0f} W; "
+        f"without the re-fit: gain {gain_no_base:.2f} %)"
+    )
+    for item in accepted:
+        dropped.append(_dropped_entry(item, item[3], item[4], why))
+    accepted.clear()
+    base = [gg for gg in current if gg.name.startswith("base:")]
+    return base, sel.score(base, blocks, "folds", n_trips), True
 
 
 def _dropped_entry(item, gain: float, null: float | None, why: str) -> dict:

@@ -63,3 +63,19 @@ def test_a_threshold_the_data_hardly_place_is_said_to_be_so():
     assert "hardly place `cutoff_speed_kmh`: its interval 3.5 to 25.5" in _wide_threshold_note(cutoff, (3.5, 25.5))
     assert _wide_threshold_note(cutoff, (8.0, 17.5)) == ""  # the matrix's seed 1: 9.5 of the 21 km/h searched
     assert _wide_threshold_note(cutoff, None) == ""
+
+
+def test_a_finding_never_leaves_the_held_out_fit_worse_than_the_stored_baseline(tmp_path):
+    """A trial's fleet (the CLI's `simulate --seed 3 --vehicles 3 --trips 6 --conceal regen_low_speed_cutoff`):
+    the cutoff beat its null beside the base model, which re-fits EV03's identified aux, Cr and
+    CdA and loses on held-out trips doing so (MAPE 1.70 -> 1.86 %), and was reported as a finding
+    that took the held-out figures from 1.70 % / 2218 W to 1.74 % / 2226 W. It now stands without
+    that re-fit, and improves both."""
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=3, n_vehicles=3, trips_per_vehicle=6, conceal=("regen_low_speed_cutoff",)))
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    fit(db)
+    d = diagnose(db)
+    assert [f.effect for f in d.findings] == ["regen_low_speed_cutoff"]
+    assert d.final["trip_energy_mape_pct"] < d.baseline["trip_energy_mape_pct"] and d.final["power_rmse_w"] <= d.baseline["power_rmse_w"], (d.baseline, d.final)
+    assert not d.refit_identified and "they stand without that re-fit" in markdown_summary(d)
