@@ -111,7 +111,13 @@ def markdown_summary(d) -> str:
             lines.append("")
             lines.append(absorbed)
         lines.append("")
-    if not d.findings and not d.near_misses:
+    untestable = getattr(d, "untestable", [])
+    if not d.findings and not d.near_misses and untestable:
+        lines.append(
+            "**Nothing is found among the effects these data can test**: no catalogue effect improves the fit on held-out trips by more than its null does. "
+            "That says nothing of the effects whose signal is not logged (below): the baseline may still be missing them."
+        )
+    elif not d.findings and not d.near_misses:
         lines.append("**Nothing is missing**: no catalogue effect improves the fit on held-out trips by more than its null does, so the baseline explains the data.")
     elif not d.findings:
         lines.append(
@@ -139,7 +145,7 @@ def markdown_summary(d) -> str:
             + (f"most on {', '.join(x.trips[:5]) or 'all trips'}" if x.effect == "unexplained" else f"the samples where it acts hold {x.share_pct:.0f} % of the residual energy, most on {', '.join(x.trips[:5]) or 'all trips'}"),
             f"- parameters{' (95 % interval)' if x.intervals else ' (no interval: see the explanation)' if x.effect == 'wind' else ''}: {_parameter_text(x.parameters, x.intervals)}",
             f"- held-out trips: MAPE {x.before['trip_energy_mape_pct']:.2f} % -> {x.after['trip_energy_mape_pct']:.2f} %, power RMSE {x.before['power_rmse_w']:.0f} -> {x.after['power_rmse_w']:.0f} W",
-            f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.2g}",
+            f"- evidence: held-out gain {x.gain_pct:.1f} % (of the squared 10 s power error) against {x.null_gain_pct:.1f} % for its null, p = {x.p_value:.3g}",
             *_by_vehicle_line(getattr(x, "by_vehicle", {})),
             "",
         ]
@@ -161,6 +167,8 @@ def markdown_summary(d) -> str:
                 "(Each gain is measured beside the findings above: an effect a finding cannot be told apart from has little left to add beside it, whatever it explains alone.)",
                 "", *near_miss_lines(),
             ]
+    if untestable:
+        lines += ["", "## Not testable with these data", "", *(f"- {u[0].upper() + u[1:]}." if not u.startswith("`") else f"- {u}." for u in untestable)]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)
     if top.height:
         lines += [

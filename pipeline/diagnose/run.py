@@ -147,6 +147,9 @@ class Diagnosis:
     # False when the findings improved on the stored baseline only with the identified
     # parameters as `fit` left them (``_beat_the_stored_baseline``): the report says so
     refit_identified: bool = True
+    # Effects these data cannot test, because no sample with battery data logs the signal they
+    # act through (a fleet without ambient temperature cannot show a heater): one sentence each
+    untestable: list[str] = field(default_factory=list)
 
 
 def _load(db_path: Path):
@@ -265,6 +268,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     p_meas = num("battery_power_w")
     dt_s = num("dt_s")
     batt_s = has_batt[trip_s] & np.isfinite(p_meas)
+    untestable = _untestable(st, batt_s)
     dt_fit = np.where(batt_s, dt_s, 0.0)
 
     # blocks
@@ -887,7 +891,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             elif gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
                 why = "accepted at first, then no longer beat its null beside the other findings"
             elif pval >= sel.MAX_P:
-                why = f"accepted at first, then no longer consistent across trips beside the other findings (p = {pval:.2g})"
+                why = f"accepted at first, then no longer consistent across trips beside the other findings (p = {pval:.3g}, needs < {sel.MAX_P:g})"
             elif pval >= ENERGY_CHECK_P:
                 m_without, m_with = metrics(sc.pred)["trip_energy_mape_pct"], metrics(full.pred)["trip_energy_mape_pct"]
                 if m_with > m_without:
@@ -1209,6 +1213,7 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         dataset=dataset or ingested_from, n_trips=n_trips, baseline=baseline_metrics if not found else findings[0].before, findings=findings,
         final=final_metrics if found else baseline_metrics, locations=locations, trip_rows=trip_rows, sample_power=sample_power,
         near_misses=near_misses, parameter_sources=_parameter_sources(params), fit_id=fit_id, refit_identified=refit_kept,
+        untestable=untestable,
     )
 
 
@@ -1330,6 +1335,29 @@ def _scheme_for(term, groups) -> str:
     return "halves" if term.per_trip else _scheme(groups)
 
 
+
+
+# Effects that act through a logged signal: without it, their terms are constant or empty.
+NEEDS_SIGNAL = (
+    ("ambient_temp_c", ("auxiliary_load", "rolling_temperature", "air_density"), lambda st: np.isfinite(st.temp_c)),
+    ("road_surface", ("rolling_surface",), lambda st: st.surface != ""),
+    ("road_condition", ("wheel_slip",), lambda st: st.condition != ""),
+    ("soc_pct", ("regen_soc_limit",), lambda st: np.isfinite(st.soc_pct)),
+)
+
+
+def _untestable(st: State, battery: np.ndarray) -> list[str]:
+    """The effects whose signal no sample with battery data logs: "not found" would say nothing of them.
+
+    A trial blanked the ambient temperature of a fleet with a 1.5 kW heater below 10 degC:
+    trips 17-26 % over their prediction, and the report said nothing was missing.
+    """
+    out = []
+    for column, effects, logged in NEEDS_SIGNAL:
+        if battery.any() and not (logged(st) & battery).any():
+            names = ", ".join(f"`{e}`" for e in effects)
+            out.append(f"{names}: no sample with battery data logs `{column}`, so the data cannot show {'them' if len(effects) > 1 else 'it'}")
+    return out
 
 
 def _beat_the_stored_baseline(current: list, sc_final, accepted: list, dropped: list, blocks, n_trips: int, metrics) -> tuple[list, object, bool]:
@@ -1456,7 +1484,7 @@ def _near_misses(results, current, rows, blocks, ctx: dict, n_active: dict, aux_
             continue
         reasons = []
         if pval >= sel.MAX_P:
-            reasons.append(f"p = {pval:.2g} over the {n_trips_acting} battery trips where it acts (needs < {sel.MAX_P:g})")
+            reasons.append(f"p = {pval:.3g} over the {n_trips_acting} battery trips where it acts (needs < {sel.MAX_P:g})")
         if edge := _grid_edge_note(term, th):
             reasons.append(edge)
         params_ = {}
@@ -1577,6 +1605,10 @@ def _unidentified_parameters(term, th, names: list[str]) -> list[str]:
         if "warmup_w_per_k" in names:
             out += ["warmup_w_per_k", "warmup_extra_w_at_0c"]
         return list(dict.fromkeys(out))
+    if term.effect == "rolling_surface":
+        # a surface no battery trip drove on: its factor is the default 1, not a measurement
+        # (a trial's gravel fleet reported factor_cobblestone = 1 without a cobblestone sample)
+        return [f"factor_{n.removeprefix('extra_')}" for n in names if n.startswith("extra_")]
     return []
 
 
@@ -1595,7 +1627,10 @@ def _unidentified_note(term, th, unknown: list[str], temp_c: np.ndarray) -> str:
     if term.effect == "auxiliary_load" and "heating_w_per_k" in unknown:
         cold = f"the coldest sample with battery data is {t.min():.1f} degC" if t.size else "no sample with battery data logs a temperature"
         return f"no trip with battery data was cold enough for the cabin to be heated ({cold}), so the heating load and its onset cannot be estimated: {', '.join(unknown)} and heating_below_c are null"
-    return f"{', '.join(unknown)} rest on no fitted data and are null"
+    if term.effect == "rolling_surface":
+        names = ", ".join(n.removeprefix("factor_") for n in unknown)
+        return f"no trip with battery data drove on {names}, so {'its factor is' if len(unknown) == 1 else 'their factors are'} null"
+    return f"{', '.join(unknown)} {'rests' if len(unknown) == 1 else 'rest'} on no fitted data and {'is' if len(unknown) == 1 else 'are'} null"
 
 
 def _refit_at_threshold(term, th, grp, current, rows, blocks, st, candidate_groups, unsupported=None):

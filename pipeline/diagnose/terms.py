@@ -496,7 +496,7 @@ TERMS: tuple[Term, ...] = (
         "rolling_surface", _rolling_surface, tuple(f"extra_{s}" for s in SURFACES_SCALED), tuple((0.0, 1.5) for _ in SURFACES_SCALED), "shift", "surface",
         active=lambda st, _: np.isin(st.surface.astype(str), SURFACES_SCALED),
         parameters=lambda c, th, ctx: {f"factor_{s}": 1.0 + c[f"extra_{s}"] for s in SURFACES_SCALED} | {"factor_highway": 1.0},
-        explanation=lambda p: "rolling resistance depends on the road surface (" + ", ".join(f"{k[7:]} x{v:.2f}" for k, v in p.items() if k.startswith("factor_") and k != "factor_highway") + "); the baseline used one Cr everywhere",
+        explanation=lambda p: "rolling resistance depends on the road surface (" + ", ".join(f"{k[7:]} x{v:.2f}" for k, v in p.items() if k.startswith("factor_") and k != "factor_highway" and v is not None) + "); the baseline used one Cr everywhere",
     ),
     Term(
         "rotational_inertia", _inertia, ("extra",), ((0.0, 0.3),), "shift", "a",

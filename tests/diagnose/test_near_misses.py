@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+import polars as pl
 import pytest
 
 from pipeline import run
@@ -79,3 +81,38 @@ def test_a_finding_never_leaves_the_held_out_fit_worse_than_the_stored_baseline(
     assert [f.effect for f in d.findings] == ["regen_low_speed_cutoff"]
     assert d.final["trip_energy_mape_pct"] < d.baseline["trip_energy_mape_pct"] and d.final["power_rmse_w"] <= d.baseline["power_rmse_w"], (d.baseline, d.final)
     assert not d.refit_identified and "they stand without that re-fit" in markdown_summary(d)
+
+
+def test_a_fleet_without_ambient_temperature_says_which_effects_it_cannot_test(tmp_path):
+    """A trial blanked `ambient_temp_c` of a fleet with a heater: trips 17-26 % over their
+    prediction, and the report said "Nothing is missing ... the baseline explains the data"."""
+    from pipeline.ingest import native
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=5, n_vehicles=2, trips_per_vehicle=6, defects=False, conceal=("auxiliary_load",)))
+    src = tmp_path / "blank"
+    src.mkdir()
+    (src / "vehicles.csv").write_bytes((sim.out_dir / "vehicles.csv").read_bytes())
+    for i, f in enumerate(sorted(p for p in sim.out_dir.rglob("*") if p.is_file() and p.name != "vehicles.csv")):
+        frame, _ = native.read_file(f)
+        frame.with_columns(ambient_temp_c=pl.lit(None, pl.Float64)).write_parquet(src / f"log{i:02d}.parquet")
+    db = tmp_path / "fleet.duckdb"
+    run.ingest(src, db, progress=False)
+    fit(db)
+    d = diagnose(db)
+    assert "auxiliary_load" not in [f.effect for f in d.findings]
+    assert d.untestable and "`auxiliary_load`, `rolling_temperature`, `air_density`: no sample with battery data logs `ambient_temp_c`" in d.untestable[0]
+    md = markdown_summary(d)
+    assert "Nothing is missing" not in md and "## Not testable with these data" in md and "ambient_temp_c" in md
+
+
+def test_a_surface_no_battery_trip_drove_on_has_a_null_factor():
+    """A trial's gravel fleet reported `factor_cobblestone = 1` with no cobblestone sample."""
+    from pipeline.diagnose.run import _unidentified_note, _unidentified_parameters
+    from pipeline.diagnose.terms import TERM_BY_EFFECT
+
+    term = TERM_BY_EFFECT["rolling_surface"]
+    unknown = _unidentified_parameters(term, None, ["extra_cobblestone"])
+    assert unknown == ["factor_cobblestone"]
+    params = term.parameters({n: 0.3 if n == "extra_rural_coarse" else 0.0 for n in term.names}, None, {}) | dict.fromkeys(unknown)
+    assert "cobblestone" not in term.explanation(params) and "rural_coarse x1.30" in term.explanation(params)
+    assert _unidentified_note(term, None, unknown, np.array([10.0])) == "no trip with battery data drove on cobblestone, so its factor is null"
