@@ -885,7 +885,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
                 null_s = sel.gain_pct(sc_s, sel.score([*without, regen_scale, null_group(term, th)], blocks, scheme, n_trips))
                 log.info("backward pass: %-24s beside a regen scale: gain %.2f %%  null %.2f %%", term.effect, gain_s, null_s)
                 if gain_s - max(null_s, 0.0) <= sel.MIN_MARGIN_PCT:
-                    why = f"accepted at first, but a scale of each vehicle's regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): read it as the table's regen efficiency being off"
+                    why = (
+                        f"accepted at first, but a scale of each vehicle's regenerated power explains it as well (beside it: gain {gain_s:.2f} % against {null_s:.2f} % for its null): "
+                        "these data cannot tell this limit from a regen efficiency a few % off the vehicle's; braking at low speed more often (city stop-and-go) would"
+                    )
             if why:
                 pass  # the first rule that fails names the reason
             elif gain - max(null, 0.0) <= sel.MIN_MARGIN_PCT:
@@ -2010,7 +2013,11 @@ def _aux_where(th, params: dict) -> str:
     """Where a cabin load sits; an onset the data could not estimate (null in the parameters) is not named."""
     if not isinstance(th, tuple):
         return "all samples, standing included"
-    parts = [f"below {th[0]} degC" if params.get("heating_below_c") is not None else "", f"above {th[1]} degC" if params.get("cooling_above_c") is not None else ""]
+    # nor is a slope fitted at 0 (a trial's heater-only fleet read "more below 12 degC and above 18 degC")
+    def acts(onset: str, slope: str) -> bool:
+        return params.get(onset) is not None and (params.get(slope) or 0.0) > 0.0
+
+    parts = [f"below {th[0]} degC" if acts("heating_below_c", "heating_w_per_k") else "", f"above {th[1]} degC" if acts("cooling_above_c", "cooling_w_per_k") else ""]
     parts = [p for p in parts if p]
     return f"all samples, more {' and '.join(parts)}, standing included" if parts else "all samples, standing included"
 
