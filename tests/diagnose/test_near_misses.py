@@ -116,3 +116,11 @@ def test_a_surface_no_battery_trip_drove_on_has_a_null_factor():
     params = term.parameters({n: 0.3 if n == "extra_rural_coarse" else 0.0 for n in term.names}, None, {}) | dict.fromkeys(unknown)
     assert "cobblestone" not in term.explanation(params) and "rural_coarse x1.30" in term.explanation(params)
     assert _unidentified_note(term, None, unknown, np.array([10.0])) == "no trip with battery data drove on cobblestone, so its factor is null"
+
+
+def test_a_heater_without_cooling_is_not_said_to_act_in_the_heat():
+    from pipeline.diagnose.run import _aux_where
+
+    params = {"heating_below_c": 12.0, "cooling_above_c": 18.0, "heating_w_per_k": 120.0, "cooling_w_per_k": 0.0}
+    assert _aux_where((12.0, 18.0), params) == "all samples, more below 12.0 degC, standing included"
+    assert _aux_where((12.0, 18.0), params | {"cooling_w_per_k": 40.0}) == "all samples, more below 12.0 degC and above 18.0 degC, standing included"
