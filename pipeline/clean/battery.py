@@ -255,6 +255,15 @@ def clean_temperature(temp_c, t_s) -> tuple[np.ndarray, list[CleaningEvent]]:
     """
     x = np.asarray(temp_c, float).copy()
     finite = np.isfinite(x)
+    if x.size and not finite.any():
+        # said, not silently passed: a trial's heater fleet logged without it was diagnosed
+        # "nothing is missing" (the diagnosis now lists what it cannot test, too)
+        return x, [
+            CleaningEvent(
+                "ambient_temp_missing", "flagged", int(x.size),
+                "no ambient temperature on the whole trip: what depends on it (cabin heating and cooling, rolling resistance in the cold, air density) cannot be modelled for it",
+            )
+        ]  # fmt: skip
     if finite.sum() >= 10 and (median := float(np.median(x[finite]))) > AMBIENT_MEDIAN_MAX_C:
         hint = f" (in degF? ({median:.0f} - 32) / 1.8 = {(median - 32) / 1.8:.0f} degC)" if median < 140 else ""
         return np.full_like(x, np.nan), [

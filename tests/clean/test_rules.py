@@ -455,3 +455,12 @@ def test_a_1_hz_speed_logged_at_10_hz_is_filtered_as_1_hz(kind):
     # a speed truly sampled at 10 Hz keeps its own cut-off
     native = clean_trip(make_trip(9000, rate_hz=10.0, seed=2))
     assert "updated at" not in next(e for e in native.events if e.rule == "speed_lowpass").detail
+
+
+def test_a_trip_without_any_ambient_temperature_is_flagged():
+    """The column is required, but a logger may leave it empty: it passed without a word."""
+    cleaned = clean_trip(make_trip(ambient_temp_c=np.full(600, np.nan)))
+    (event,) = [e for e in cleaned.events if e.rule.startswith("ambient_temp")]
+    assert (event.rule, event.action, event.n_samples) == ("ambient_temp_missing", "flagged", 600)
+    assert "cabin heating" in event.detail
+    assert not [e for e in clean_trip(make_trip()).events if e.rule.startswith("ambient_temp")]
