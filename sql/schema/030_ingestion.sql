@@ -54,7 +54,11 @@ create table if not exists source_files (
 );
 
 -- cleaning_events: every rule that dropped, repaired, nulled, filtered or flagged data.
--- Grain: (run_id, vehicle_id, trip_id, rule). For the trip's current content, join on trips.run_id.
+-- Grain: one row per event a rule recorded for a trip in a run. (run_id, vehicle_id, trip_id, rule)
+-- is not a key: a rule can record several events for one trip, told apart by detail (bad_row one
+-- per kind of bad value: a speed that is not a number, a missing timestamp). Count rules with
+-- count(distinct rule); n_samples is per event, and one sample can be in events of several rules.
+-- For the trip's current content, join on trips.run_id (or use the view current_cleaning_events).
 create table if not exists cleaning_events (
     run_id          bigint not null,
     vehicle_id      varchar,
