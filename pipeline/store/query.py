@@ -254,6 +254,7 @@ def _fetch(con: duckdb.DuckDBPyConnection, statement: str, params: list | None, 
     rel = con.sql(statement, params=params or None)
     if rel is None:  # not a query (cannot happen after check_read_only, kept for safety)
         return pl.DataFrame()
+    rel = _variants_as_text(rel)
     types = [str(t) for t in rel.types]
     reader = rel.to_arrow_reader(max(1, min(max_rows, 65_536)))
     batches, n = [], 0
@@ -272,7 +273,7 @@ def _fetch(con: duckdb.DuckDBPyConnection, statement: str, params: list | None, 
     try:
         frame = pl.from_arrow(table.rename_columns(names))
     except Exception:  # a type polars does not import from Arrow (INTERVAL): go through Python values
-        return _frame_from_rows(con, statement, params, max_rows, names)
+        return _frame_from_rows(rel, max_rows, names)
     # The frame keeps the dtypes callers always got from Python values: 64-bit
     # integers and floats, and HUGEINT (a sum of integers, decimal(38, 0) in
     # Arrow) as an integer.
@@ -290,9 +291,28 @@ def _fetch(con: duckdb.DuckDBPyConnection, statement: str, params: list | None, 
     return frame.with_columns(casts) if casts else frame
 
 
-def _frame_from_rows(con, statement: str, params: list | None, max_rows: int, names: list[str]) -> pl.DataFrame:
+def _variants_as_text(rel: duckdb.DuckDBPyRelation) -> duckdb.DuckDBPyRelation:
+    """``rel`` with every column holding a VARIANT (``1::variant``, ``duckdb_settings().typed_value``) cast to VARCHAR.
+
+    Arrow carries a VARIANT as a struct of two binary buffers (metadata and
+    value): the CSV writer refused it (``ext[arrow.parquet.variant] cannot be
+    written to CSV``), the table printed the raw bytes and JSON their hex.
+    DuckDB's own cast gives the value's text (``1``, ``UTC``, ``[2]``).
+    Columns are taken by position, so duplicate names need no care.
+    """
+    types = [str(t) for t in rel.types]
+    if not any("VARIANT" in t for t in types):
+        return rel
+    columns = [
+        f'cast(#{i} as varchar) as "{name.replace(chr(34), chr(34) * 2)}"' if "VARIANT" in t else f'#{i} as "{name.replace(chr(34), chr(34) * 2)}"'
+        for i, (name, t) in enumerate(zip(rel.columns, types, strict=True), start=1)
+    ]
+    return rel.project(", ".join(columns))
+
+
+def _frame_from_rows(rel: duckdb.DuckDBPyRelation, max_rows: int, names: list[str]) -> pl.DataFrame:
     """The slow path through Python values, for types Arrow-to-polars cannot take; odd columns become text."""
-    rows = con.execute(statement, params or []).fetchmany(max_rows)
+    rows = rel.limit(max_rows).fetchall()
     columns = {}
     for i, name in enumerate(names):
         values = [r[i] for r in rows]
@@ -316,12 +336,16 @@ def _unique(columns: list[str]) -> list[str]:
     return out
 
 
+# Rows a table or records display prints (the first ones); what it leaves out is said on
+# stderr by `evpipe sql` (table_notice). Strings, lists and columns are never cut: a table
+# wider than the terminal becomes records, which show every value whole.
 TABLE_MAX_ROWS = 200
 
 
 def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> str:
     """``csv``, ``json`` or ``table``; a table wider than ``width`` (default: the terminal's) is
-    printed one record per block, column and value per line, as psql's expanded display."""
+    printed one record per block, column and value per line, as psql's expanded display
+    (an empty one as its list of columns)."""
     if fmt == "csv":
         return csv_text(frame)
     if fmt == "json":
@@ -329,9 +353,19 @@ def format_result(frame: pl.DataFrame, fmt: str, width: int | None = None) -> st
         return json.dumps([{k: _json_safe(v) for k, v in row.items()} for row in frame.to_dicts()], default=str, indent=1, allow_nan=False) + "\n"
     table = _markdown_table(frame)
     width = width or shutil.get_terminal_size((120, 24)).columns
-    if frame.height and frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
-        return _records(frame)
+    if frame.width > 1 and max(map(len, table.splitlines()), default=0) > width:
+        return _records(frame) if frame.height else _column_list(frame)
     return table
+
+
+def table_notice(frame: pl.DataFrame, fmt: str) -> str | None:
+    """What ``format_result(frame, fmt)`` leaves out, in one line for stderr; None when it shows everything.
+
+    Only the table (and records) display leaves rows out; csv and json write them all.
+    """
+    if fmt != "table" or frame.height <= TABLE_MAX_ROWS:
+        return None
+    return f"the table shows the first {TABLE_MAX_ROWS} of {frame.height} rows; use --format csv or --format json for all"
 
 
 def csv_text(frame: pl.DataFrame) -> str:
@@ -375,19 +409,29 @@ def _records(frame: pl.DataFrame) -> str:
     return "\n".join(out) + "\n"
 
 
+def _column_list(frame: pl.DataFrame) -> str:
+    """An empty result too wide for the terminal: its columns one per line (a table of 52 empty
+    columns squeezed to the terminal wrapped every header over several lines)."""
+    return "-[ no rows; columns ]-\n" + "".join(f"{c}\n" for c in frame.columns) + "(0 rows)\n"
+
+
 def _markdown_table(frame: pl.DataFrame) -> str:
     buf = io.StringIO()
+    # Nothing cut but rows: polars' own limits (strings at 60 characters, 40 columns with a '…'
+    # column, lists at 3 items, the width at 220 characters) hid data without a word.
     with pl.Config(
-        tbl_rows=TABLE_MAX_ROWS,
-        tbl_cols=40,
-        fmt_str_lengths=60,
-        tbl_width_chars=220,
+        tbl_rows=-1,
+        tbl_cols=-1,
+        fmt_str_lengths=1_000_000,
+        fmt_table_cell_list_len=-1,
+        tbl_width_chars=-1,
         tbl_hide_dataframe_shape=True,
         tbl_hide_column_data_types=True,
         tbl_formatting="ASCII_MARKDOWN",
     ):
-        print(frame, file=buf)
-    buf.write(f"({frame.height} row{'s' if frame.height != 1 else ''})\n")
+        print(frame.head(TABLE_MAX_ROWS), file=buf)
+    more = f", first {TABLE_MAX_ROWS} shown" if frame.height > TABLE_MAX_ROWS else ""
+    buf.write(f"({frame.height} row{'s' if frame.height != 1 else ''}{more})\n")
     return buf.getvalue()
 
 
