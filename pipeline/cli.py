@@ -109,15 +109,63 @@ def _matching_source(folder: Path, source: str) -> str | None:
     return None
 
 
-def _cmd_sql(args) -> int:
-    from pipeline.store.query import format_result, run_query
+def _database_problem(db: Path) -> str | None:
+    """What makes ``db`` unusable as an evpipe database, in one line naming it, or None if it is one.
 
-    query = args.query if args.query != "-" else sys.stdin.read()
-    if args.file:
-        query = Path(args.file).read_text()
+    fit, diagnose and sql call this before any work: DuckDB's own errors for a
+    directory, an empty or foreign file or a database of another program came
+    out as tracebacks or as "the stored results are those of the last run".
+    """
+    import duckdb
+
+    from pipeline.store.db import _held_elsewhere
+
+    ingest_hint = f"run `evpipe ingest SOURCE --db {db}`"
+    if not db.exists():
+        return f"{db}: no such database ({ingest_hint} first)"
+    if db.is_dir():
+        return f"{db}: is a directory, not a DuckDB database file"
+    if not os.access(db, os.R_OK):
+        return f"{db}: cannot be read by this user (permission denied)"
+    if db.stat().st_size == 0:
+        return f"{db}: an empty file (0 bytes), not a DuckDB database; {ingest_hint} to create one"
+    con = duckdb.connect(":memory:")
+    try:
+        try:
+            con.execute(f"attach '{str(db.resolve()).replace(chr(39), chr(39) * 2)}' as probe (read_only)")
+        except duckdb.Error as exc:
+            if isinstance(exc, duckdb.IOException) and _held_elsewhere(db, exc) is not None:
+                return None  # another program holds it: the command reports that (exit 75) as before
+            if "not a valid DuckDB database file" in str(exc):
+                return f"{db}: not a DuckDB database"
+            return f"{db}: cannot be opened as a DuckDB database: {str(exc).splitlines()[0]}"
+        tables = con.execute("select table_name from information_schema.tables where table_catalog = 'probe' and table_name = 'trips'").fetchall()
+    finally:
+        con.close()
+    if not tables:
+        return f"{db}: a DuckDB database but not an evpipe one: no table trips; {ingest_hint}"
+    return None
+
+
+def _cmd_sql(args) -> int:
+    from pipeline.store.query import format_result, run_query, table_notice
+
     if args.max_rows < 0:
         print("evpipe sql: --max-rows must be 0 (no limit) or more", file=sys.stderr)
         return 2
+    if args.file:
+        try:
+            query = Path(args.file).read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            print(f"evpipe sql: --file {args.file}: cannot read the query: {why}", file=sys.stderr)
+            return 1
+    else:
+        query = args.query if args.query != "-" else sys.stdin.read()
+    problem = _database_problem(Path(args.db))
+    if problem:
+        print(f"evpipe sql: {problem}", file=sys.stderr)
+        return 1
     # one row more than asked, to tell a cut result from one that just fits
     limit = args.max_rows + 1 if args.max_rows else 2**62
     try:
@@ -129,6 +177,9 @@ def _cmd_sql(args) -> int:
         frame = frame.head(args.max_rows)
         print(f"evpipe sql: result cut at {args.max_rows} rows (--max-rows; 0 for no limit)", file=sys.stderr)
     sys.stdout.write(format_result(frame, args.format))
+    notice = table_notice(frame, args.format)
+    if notice:
+        print(f"evpipe sql: {notice}", file=sys.stderr)
     return 0
 
 
@@ -188,6 +239,10 @@ def _cmd_fit(args) -> int:
     from pipeline.store.db import DatabaseLocked
     from pipeline.store.query import format_result
 
+    problem = _database_problem(Path(args.db))
+    if problem:
+        print(f"evpipe fit: {problem}", file=sys.stderr)
+        return 1
     try:
         out = fit(Path(args.db), folds=args.folds, identify=args.identify, lock_timeout_s=args.lock_timeout)
     except DatabaseLocked as exc:
@@ -214,6 +269,30 @@ def _cmd_fit(args) -> int:
     return 0
 
 
+def _unwritable(path: Path) -> str | None:
+    """Why ``path`` cannot be written, or None; found by opening it for writing, not by looking.
+
+    ``os.access`` on the folder passed ``/proc/out.json`` (root may write
+    anywhere, says the mode) and the whole diagnosis ran before the write
+    failed. An existing file is opened for appending, which leaves its content
+    as it was; a new one is created and removed again.
+    """
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        return f"folder {folder} does not exist"
+    if path.is_dir():
+        return "is a directory"
+    existed = path.exists()
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        return f"cannot be written: {exc.strerror or exc}"
+    if not existed:
+        path.unlink(missing_ok=True)
+    return None
+
+
 def _cmd_diagnose(args) -> int:
     import json as _json
 
@@ -222,19 +301,17 @@ def _cmd_diagnose(args) -> int:
     from pipeline.store.db import DatabaseLocked
 
     db = Path(args.db)
-    if not db.exists():
-        print(f"evpipe diagnose: {db}: no such database (run `evpipe ingest SOURCE --db {db}` first)", file=sys.stderr)
+    problem = _database_problem(db)
+    if problem:
+        print(f"evpipe diagnose: {problem}", file=sys.stderr)
         return 1
     # before the work, not after it: a report that cannot be written is found out at once
     for flag, out in (("--json", args.json), ("--markdown", args.markdown)):
         if not out:
             continue
-        folder = Path(out).resolve().parent
-        if not folder.is_dir():
-            print(f"evpipe diagnose: {flag} {out}: folder {folder} does not exist", file=sys.stderr)
-            return 2
-        if Path(out).is_dir() or not os.access(folder, os.W_OK):
-            print(f"evpipe diagnose: {flag} {out}: not a file this user can write", file=sys.stderr)
+        problem = _unwritable(Path(out))
+        if problem:
+            print(f"evpipe diagnose: {flag} {out}: {problem}", file=sys.stderr)
             return 2
     try:
         for attempt in (1, 2):
@@ -295,6 +372,18 @@ def _cmd_checks(args) -> int:
     return 1 if any(failures.values()) else 0
 
 
+def _folds(text: str) -> int:
+    """--folds: cross-validation needs two folds at least (one to hold out, one to fit on)."""
+    try:
+        folds = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if folds < 2:
+        # 0, 1 or -3 ran and said "no folds: too few trips" of a fleet with many
+        raise argparse.ArgumentTypeError(f"{folds}: use 2 or more (the trips are split into that many groups, each held out once)")
+    return folds
+
+
 def _port(text: str) -> int:
     port = int(text)
     if not 1 <= port <= 65535:
@@ -349,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("fit", help="fit the energy models per trip and store their predictions", description="Identify blank vehicle parameters (seed 002), fit the baseline, regression and physics-residual models with trips held out, and the 1-RC battery model; store everything in the database.")
     s.add_argument("--db", default=DEFAULT_DB, help=f"DuckDB file written by `evpipe ingest` (default {DEFAULT_DB})")
-    s.add_argument("--folds", type=int, default=5, help="cross-validation folds by trip (default 5)")
+    s.add_argument("--folds", type=_folds, default=5, help="cross-validation folds by trip, 2 or more (default 5)")
     s.add_argument("--identify", choices=["missing", "all", "none"], default="missing", help="which baseline parameters to identify from data: those the vehicle table leaves blank (default), all (check the table), none")
     s.add_argument("--lock-timeout", type=float, default=0.0, metavar="SECONDS", help="wait this long for another writer before giving up (default 0: exit 75 at once)")
     s.set_defaults(func=_cmd_fit)
@@ -389,6 +478,10 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if args.command == "sql" and args.query is None and not args.file:
         print("evpipe sql: give a QUERY, '-' for standard input, or --file", file=sys.stderr)
+        return 2
+    if args.command == "sql" and args.query is not None and args.file:
+        # the query used to be dropped without a word in favour of the file
+        print(f"evpipe sql: give a QUERY or --file {args.file}, not both", file=sys.stderr)
         return 2
     return int(args.func(args) or 0)
 
