@@ -800,6 +800,16 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
             if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain
             and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")  # told apart where the vehicle stands
         ]
+        # A confusable rival that explains as much and beats its null as clearly, but fails only
+        # on consistency over trips, is not told apart either: a trial's one-van heater fleet (8
+        # trips, 3 cold) named rolling_temperature at a permutation p of 0.02 over the 5 trips it
+        # acts on, while the heater gained 12.6 % (null -13.1 %) against its 10.0 % at p 0.09.
+        alternatives += [
+            r[0].effect for r in results
+            if r[0] is not term and not r[0].per_trip and r[0].effect not in alternatives and r not in eligible
+            and frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain and r[4] - max(r[5], 0.0) > sel.MIN_MARGIN_PCT
+            and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")
+        ]
         apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
         # the thresholds accepted before are re-profiled beside the new finding, so that the next
