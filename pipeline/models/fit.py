@@ -201,22 +201,11 @@ def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str,
     except ValueError as exc:
         log.warning("%s", exc)
         return None
-    if "auxiliary_power_w" not in free or not np.isfinite(aux_w).any() or dt_s.sum() <= 0:
-        return ident
-    # identify_vehicle took the logged HVAC power out of the battery power, so its
-    # auxiliary_power_w is only the constant remainder (electronics, pumps). The
-    # baseline's constant P_aux is the whole auxiliary load: add back the logged
-    # load's mean over the same samples (time-weighted, nulls as 0 as they were
-    # subtracted). Without this the baseline missed the mean HVAC power on every
-    # trip (BMW i3: 1.1 kW on average, 2.9 kW on TripB37).
-    mean_aux_w = float(np.sum(np.nan_to_num(aux_w) * dt_s) / np.sum(dt_s))
-    p = ident.parameters
-    total = VehicleParameters(**{**p.as_dict(), "auxiliary_power_w": p.auxiliary_power_w + mean_aux_w}, source=p.source)
-    intervals = dict(ident.intervals)
-    if "auxiliary_power_w" in intervals:
-        lo, hi = intervals["auxiliary_power_w"]
-        intervals["auxiliary_power_w"] = (lo + mean_aux_w, hi + mean_aux_w)
-    return dataclasses.replace(ident, parameters=total, intervals=intervals)
+    # identify_vehicle returns auxiliary_power_w as the baseline's whole constant load: the
+    # logged HVAC power's mean over these samples plus any constant remainder (BMW i3: without
+    # the mean the baseline missed 1.1 kW on average, 2.9 kW on TripB37), and a table value as
+    # that whole load (it used to be counted on top of the logged load: 320 W twice for a van).
+    return ident
 
 
 def _params(vd: _VehicleData, ident: IdentificationResult | None) -> VehicleParameters:

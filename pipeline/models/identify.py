@@ -94,6 +94,19 @@ def block_mean(values: np.ndarray, blocks: np.ndarray, weights: np.ndarray, n_bl
         return s / w
 
 
+def logged_aux_mean_w(logged_aux_w: np.ndarray | None, dt_s: np.ndarray) -> float:
+    """Time-weighted mean [W] of the logged auxiliary power over the samples that log it; 0 without a log.
+
+    >>> logged_aux_mean_w(np.array([300.0, np.nan, 500.0]), np.array([1.0, 1.0, 3.0]))
+    450.0
+    """
+    if logged_aux_w is None:
+        return 0.0
+    a = np.asarray(logged_aux_w, float)
+    w = np.where(np.isfinite(a), np.asarray(dt_s, float), 0.0)
+    return float(np.sum(np.nan_to_num(a) * w) / np.sum(w)) if w.sum() > 0 else 0.0
+
+
 def identify_vehicle(
     vehicle_id: str,
     speed_mps: np.ndarray,
@@ -110,9 +123,21 @@ def identify_vehicle(
 ) -> IdentificationResult:
     """Identify the parameters that ``known`` leaves as None (or ``free``, if given).
 
-    ``logged_aux_w``, where a logger measures the auxiliary (HVAC) power, is
-    taken as a known load: it is subtracted from the battery power, and
-    ``auxiliary_power_w`` is then the constant remainder (electronics, pumps).
+    ``auxiliary_power_w``, known or identified, is always the baseline's
+    P_aux: the whole constant auxiliary load (physics_catalogue.md; the
+    vehicle table's ``auxiliary_power_w`` is the "nominal constant load",
+    trip_log_format.md). ``logged_aux_w``, where a logger measures the
+    auxiliary (HVAC) power, is a measured part of that load: it is taken out
+    of the battery power before the balance, and its time-weighted mean
+    ``a_mean`` over these samples is put back into the constant, so the
+    balance is solved for the remainder r = P_aux - a_mean (electronics,
+    pumps). Identified, r is bounded below by 0 (the whole load is at least
+    the logged part) and the returned P_aux is r + a_mean; known (from the
+    table), r is P_aux - a_mean, so the known load is counted once and only
+    the logged load's departure from its mean is used (counting it on top of
+    the table's whole load put 320 W twice into a van's balance: eta_drive
+    0.871 and eta_regen 0.772 against the true 0.865 and 0.738). Samples
+    where the log is null take the mean: no departure is known there.
     ``bounds`` overrides entries of ``BOUNDS`` (e.g. a curb mass as the lower
     bound of the mass moved).
 
@@ -129,8 +154,14 @@ def identify_vehicle(
     w = np.asarray(dt_s, float)
     z = np.nan_to_num(np.asarray(altitude_smooth_m, float))
     p_meas = np.nan_to_num(np.asarray(battery_power_w, float))
-    if logged_aux_w is not None:
-        p_meas = p_meas - np.nan_to_num(np.asarray(logged_aux_w, float))
+    aux_mean_w = logged_aux_mean_w(logged_aux_w, w)
+    if aux_mean_w:
+        a = np.asarray(logged_aux_w, float)
+        p_meas = p_meas - np.where(np.isfinite(a), a, aux_mean_w)
+    # From here on auxiliary_power_w is the remainder beyond the logged load (the whole load
+    # without a log); the whole load is restored on the way out (``whole``).
+    if "auxiliary_power_w" in fixed:
+        fixed["auxiliary_power_w"] = fixed["auxiliary_power_w"] - aux_mean_w
     cos_a = np.cos(grade_angle_rad(np.nan_to_num(grade_pct)))
     n_blocks = int(blocks.max()) + 1 if blocks.size else 0
     step = w > 0  # sample i integrates to sample i + 1 of the same segment
@@ -176,8 +207,11 @@ def identify_vehicle(
     def block_rmse(theta) -> float:
         return float(np.sqrt(np.mean(residual(theta) ** 2)))
 
+    def whole(values: dict) -> dict:
+        return {**values, "auxiliary_power_w": values["auxiliary_power_w"] + aux_mean_w}
+
     if not names:
-        p = VehicleParameters(**fixed, source=dict.fromkeys(PARAMETER_NAMES, "vehicle_table"))
+        p = VehicleParameters(**whole(fixed), source=dict.fromkeys(PARAMETER_NAMES, "vehicle_table"))
         return IdentificationResult(vehicle_id, p, (), {}, {}, {}, v.size, int(usable.sum()), n_trips, block_rmse(np.array([])), ())
     need = max(MIN_BLOCKS, 5 * len(names))
     if usable.sum() < need:
@@ -202,7 +236,8 @@ def identify_vehicle(
     # parameter, and the intervals excluded their own estimates (an outside truck: CdA 6.0 at its
     # bound with [6.30, 6.91], Cr 0.00852 with [0.00585, 0.00781]). Clipped to the bounds.
     half = 0.5 * (ci[:, 1] - ci[:, 0])
-    intervals = {n: (float(max(lo[i], theta[i] - half[i])), float(min(hi[i], theta[i] + half[i]))) for i, n in enumerate(names)}
+    shift = {"auxiliary_power_w": aux_mean_w}  # the remainder's interval, moved to the whole load's
+    intervals = {n: (float(max(lo[i], theta[i] - half[i])) + shift.get(n, 0.0), float(min(hi[i], theta[i] + half[i])) + shift.get(n, 0.0)) for i, n in enumerate(names)}
     corr = {}
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
@@ -213,14 +248,20 @@ def identify_vehicle(
     for i, n in enumerate(names):
         if np.isclose(theta[i], lo[i], rtol=1e-3) or np.isclose(theta[i], hi[i], rtol=1e-3):
             at = 0.0 if abs(theta[i]) < 1e-9 else theta[i]  # (a bound of 0 comes back as solver noise, 1.6e-13 W)
-            warnings.append(f"{n} stopped at its bound {at:.4g}: the baseline cannot explain the data with a physical value")
+            if n == "auxiliary_power_w" and aux_mean_w and at == 0.0:
+                # No constant load beyond the logged one is a physical answer, not a failure (a
+                # trial's SUV: "stopped at its bound 0 ... cannot explain" beside a stored 247.05 W,
+                # the true 247 W, all of it logged).
+                warnings.append(f"auxiliary_power_w is the logged auxiliary load's mean {aux_mean_w:.4g} W: no constant load beyond it")
+                continue
+            warnings.append(f"{n} stopped at its bound {at + shift.get(n, 0.0):.4g}: the baseline cannot explain the data with a physical value")
     moving = v > 1.0
     if moving.any() and {"rolling_coefficient", "drag_area_m2"} <= set(names):
         p10, p90 = np.percentile(v[moving] * 3.6, [10, 90])
         if p90 - p10 < 20.0:
             warnings.append(f"little speed variety (10-90 % of moving speed {p10:.0f}-{p90:.0f} km/h): rolling and aerodynamic resistance are hard to tell apart")
 
-    p = VehicleParameters(**params_of(theta).as_dict(), source={**dict.fromkeys(fixed, "vehicle_table"), **dict.fromkeys(names, "identified")})
+    p = VehicleParameters(**whole(params_of(theta).as_dict()), source={**dict.fromkeys(fixed, "vehicle_table"), **dict.fromkeys(names, "identified")})
     return IdentificationResult(
         vehicle_id, p, names, intervals, {n: float(se[i]) for i, n in enumerate(names)}, corr,
         int(v.size), int(usable.sum()), n_trips, float(np.sqrt(np.mean(fit.fun**2))), tuple(warnings),
