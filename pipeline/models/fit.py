@@ -603,9 +603,13 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         "power_baseline_w": full["baseline"], "power_physics_residual_w": full["physics_residual"], "voltage_model_v": voltage_model,
         "fit_id": np.full(samples.height, fit_id, dtype=np.int64),
     })
+    sample_pred = _nan_to_null(sample_pred)
 
     def frame(rows):
-        return pl.DataFrame(rows, infer_schema_length=None) if rows else pl.DataFrame()
+        # NaN is "not a number" to SQL, not "unknown": avg() over a NaN is NaN and count() counts
+        # it. The models' NaN (no charge current: no charge efficiency; no battery data: no
+        # modelled voltage) is stored as NULL.
+        return _nan_to_null(pl.DataFrame(rows, infer_schema_length=None)) if rows else pl.DataFrame()
 
     return {
         "vehicle_parameters": frame(param_rows),
@@ -616,6 +620,11 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         "battery_fits": frame(batt_rows),
         "sample_predictions": sample_pred,
     }
+
+
+def _nan_to_null(frame: pl.DataFrame) -> pl.DataFrame:
+    """Every float column with NaN replaced by null (NULL in DuckDB)."""
+    return frame.with_columns(pl.col(pl.Float32, pl.Float64).fill_nan(None))
 
 
 def _battery_fits(samples: pl.DataFrame, trip_key_s: np.ndarray, has_batt: dict, fit_id: int):
@@ -639,9 +648,18 @@ def _battery_fits(samples: pl.DataFrame, trip_key_s: np.ndarray, has_batt: dict,
             rows.append({"vehicle_id": v, "trip_id": t, "warnings": f"battery model not identified: {exc}", "fit_id": fit_id})
             continue
         eff = fit.efficiency
+        # The SOC range over which Voc was fitted, within the SOC the trip stored: coulomb
+        # counting anchored to a quantised log can run past it (a trial's trip: -16.5 % with
+        # no stored SOC below 0), and Voc is not known beyond what was measured.
+        soc_lo, soc_hi = np.nanmin(soc_all[a:b]), np.nanmax(soc_all[a:b])
         rows.append({
-            "vehicle_id": v, "trip_id": t, "r0_ohm": fit.parameters.r0_ohm, "r1_ohm": fit.parameters.r1_ohm, "tau_s": fit.parameters.tau_s,
-            "voltage_rmse_v": fit.rmse_v, "voc_degree": fit.voc_degree, "soc_range_low_pct": fit.soc_range_pct[0], "soc_range_high_pct": fit.soc_range_pct[1],
+            "vehicle_id": v, "trip_id": t, "r0_ohm": fit.parameters.r0_ohm, "r1_ohm": fit.parameters.r1_ohm,
+            # tau = R1 C1 is undefined, not 0 s, without an RC branch (R1 at its bound 0; the warning says so)
+            "tau_s": fit.parameters.tau_s if fit.parameters.r1_ohm > 0.0 else None,
+            "voltage_rmse_v": fit.rmse_v, "voc_degree": fit.voc_degree,
+            # highest power first (numpy.polyval order), in the SOC fraction s = soc_pct / 100
+            "voc_coefficients_v": [float(c) for c in reversed(fit.parameters.voc_coefficients_v)],
+            "soc_range_low_pct": float(np.clip(fit.soc_range_pct[0], soc_lo, soc_hi)), "soc_range_high_pct": float(np.clip(fit.soc_range_pct[1], soc_lo, soc_hi)),
             "discharge_efficiency": eff.discharge_efficiency, "charge_efficiency": eff.charge_efficiency, "round_trip_efficiency": eff.round_trip_efficiency,
             "ohmic_loss_kwh": eff.ohmic_loss_kwh, "warnings": "; ".join(fit.warnings) or None, "fit_id": fit_id,
         })

@@ -95,6 +95,10 @@ create table if not exists battery_fits (
     warnings                varchar,
     fit_id                  bigint
 );
+-- voc_coefficients_v: Voc(s) [V] of the pack, s = soc_pct / 100, highest power first
+-- (numpy.polyval order; voc_degree + 1 entries), valid over soc_range_low_pct..soc_range_high_pct.
+-- Added after the table: databases created before it get the column here (NULL in old rows).
+alter table battery_fits add column if not exists voc_coefficients_v double[];
 
 -- speed_calibration: each vehicle's wheel speed against GPS distance, pooled over its trips'
 -- straight 10 s windows (pipeline/models/speed_scale.py). Where status = 'applied', the trips

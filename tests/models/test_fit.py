@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import polars as pl
+import pytest
 
+from pipeline.models.fit import fit
 from pipeline.store.query import run_query
 
 
@@ -101,3 +103,73 @@ def test_a_dropped_correction_is_said(tmp_path):
     message = run_query(db, "select message from fit_runs order by fit_id desc limit 1").item()
     assert "physics_residual: the learned correction did not improve held-out trips" in message
     assert "physics_residual: the learned correction did not improve" in res.stdout
+
+
+def _small_fleet(root):
+    """Five hand-made trips of one vehicle with a complete vehicle table (nothing to identify):
+    t1-t3 plain, t4 without regen (current never negative), t5 logged without battery channels,
+    t6 whose SOC log is clamped at 0 % while the pack drains past it (the log reads 1 % then 0 %)."""
+    from tests.factory import make_trip
+
+    root.mkdir()
+    trips = [make_trip(600, trip_id=f"t{k}", seed=k) for k in (1, 2, 3)]
+    t4 = make_trip(600, trip_id="t4", seed=4)
+    trips.append(t4.with_columns(pl.col("battery_current_a").clip(lower_bound=0.0)))
+    t5 = make_trip(600, trip_id="t5", seed=5)
+    trips.append(t5.with_columns(pl.lit(None, pl.Float64).alias("battery_voltage_v"), pl.lit(None, pl.Float64).alias("battery_current_a")))
+    t6 = make_trip(600, trip_id="t6", seed=6)
+    drained = 1.5 - (80.0 - t6["soc_pct"])  # the factory's SOC, moved to start at 1.5 %
+    trips.append(t6.with_columns(soc_pct=drained.round(0).clip(lower_bound=0.0)))
+    for k, t in enumerate(trips):
+        t.with_columns(pl.col("timestamp") + pl.duration(days=k)).write_parquet(root / f"trip_{k}.parquet")
+    row = {"curb_mass_kg": 1500.0, "frontal_area_m2": 2.0, "drag_coefficient": 0.3, "rolling_resistance_coefficient": 0.01,
+           "drivetrain_efficiency": 1.0, "regen_efficiency": 1.0, "auxiliary_power_w": 300.0}  # fmt: skip
+    pl.DataFrame([{"vehicle_id": "v1", **row}]).write_csv(root / "vehicles.csv")
+
+
+def test_undefined_model_values_are_null_not_nan(tmp_path):
+    """What a model cannot give is NULL, so that SQL's count() and avg() mean what they say:
+    the charge efficiency of a trip without charge current, the modelled voltage of samples
+    without battery data, tau without an RC branch (R1 at its bound 0: the factory's pack is
+    V = 360 V - 0.1 ohm x I, purely ohmic). They were NaN (tau 0.0), and avg() was NaN."""
+    from pipeline import run
+
+    _small_fleet(tmp_path / "fleet")
+    db = tmp_path / "f.duckdb"
+    run.ingest(tmp_path / "fleet", db, progress=False)
+    fit(db)
+    n_fits, n_charge, avg_charge, n_rt = run_query(db, "select count(*), count(charge_efficiency), avg(charge_efficiency), count(round_trip_efficiency) from battery_fits").row(0)
+    assert n_fits == 5  # every trip with battery data
+    assert n_charge == n_rt == 4  # t4 has no charge current
+    assert run_query(db, "select charge_efficiency is null from battery_fits where trip_id = 't4'").item()
+    assert 0.9 < avg_charge <= 1.0  # a number, not NaN (charge efficiency Voc |I| / V |I| of a 0.1 ohm pack)
+    n_tau, n_no_rc = run_query(db, "select count(tau_s), count(*) filter (where r1_ohm = 0) from battery_fits").row(0)
+    assert n_no_rc > 0 and n_tau == n_fits - n_no_rc
+    n_v, avg_v, n_batt = run_query(
+        db,
+        "select count(p.voltage_model_v), avg(p.voltage_model_v), count(*) filter (where t.has_battery_data) "
+        "from sample_predictions p join trips t using (vehicle_id, trip_id)",
+    ).row(0)
+    assert 0 < n_v <= n_batt and 300 < avg_v < 370
+    assert run_query(db, "select count(voltage_model_v) from sample_predictions where trip_id = 't5'").item() == 0
+
+
+def test_voc_coefficients_stored_and_soc_range_within_the_stored_soc(tmp_path):
+    """battery_fits.voc_coefficients_v (highest power first, in the SOC fraction) gives back the
+    factory pack's Voc of 360 V; the SOC range is the one stored (t6's log never goes below 0 %,
+    but its coulomb-counted SOC, anchored to a log clamped at 0, does)."""
+    import numpy as np
+
+    from pipeline import run
+
+    _small_fleet(tmp_path / "fleet")
+    db = tmp_path / "f.duckdb"
+    run.ingest(tmp_path / "fleet", db, progress=False)
+    fit(db)
+    rows = run_query(db, "select trip_id, voc_degree, voc_coefficients_v, soc_range_low_pct, soc_range_high_pct from battery_fits order by 1").rows()
+    stored = dict(((t, (lo, hi)) for t, lo, hi in run_query(db, "select trip_id, min(soc_pct), max(soc_pct) from samples group by 1").rows()))
+    for trip, degree, coeffs, lo, hi in rows:
+        assert len(coeffs) == degree + 1
+        s = 0.5 * (lo + hi) / 100.0
+        assert float(np.polyval(coeffs, s)) == pytest.approx(360.0, abs=1.0), trip
+        assert stored[trip][0] <= lo <= hi <= stored[trip][1], (trip, lo, hi, stored[trip])
