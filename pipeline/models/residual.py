@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 from sklearn.ensemble import HistGradientBoostingRegressor
+from sklearn.model_selection import GroupKFold
 from threadpoolctl import threadpool_limits
 
 from pipeline.schema import DRIVE_MODES, ROAD_CONDITIONS, ROAD_SURFACES
@@ -159,6 +160,8 @@ def new_learner(seed: int = 0) -> HistGradientBoostingRegressor:
     return HistGradientBoostingRegressor(max_iter=200, learning_rate=0.05, max_leaf_nodes=15, min_samples_leaf=40, l2_regularization=1.0, random_state=seed)
 
 
+INNER_FOLDS = 3
+"""Folds by trip inside the training trips that decide whether the correction is used."""
 MIN_GAIN = 0.02
 """The correction must cut the held-out trips' squared energy error by 2 % to be used at all:
 on data the baseline already explains, the learner would otherwise fit noise and make
@@ -175,32 +178,35 @@ def fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGr
 def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistGradientBoostingRegressor | None:
     """Fit the learner on the given block rows; None when too few (under 50 blocks or 3 trips) or when it does not generalise.
 
-    Whether it generalises is checked on trips held out of ``rows`` (a third
-    of the trips, whole): the correction is kept only when it lowers their
-    squared trip-energy error by ``MIN_GAIN`` and does not raise their block
-    power error, against no correction.
+    Whether it generalises is checked by group k-fold by trip inside ``rows``
+    (``sklearn.model_selection.GroupKFold``, ``INNER_FOLDS`` folds, every
+    trip held out once): the correction is kept only when, over all those
+    held-out trips, it lowers their squared trip-energy error by
+    ``MIN_GAIN`` and does not raise their block power error, against no
+    correction. One random third held out decided it before, and on a
+    vehicle with a standing-only trip it kept a correction that took that
+    trip from 0.0 % to 11.5 % off (held-out MAPE 0.35 % baseline, 1.24 %
+    with the correction): whether the check held out the odd trip was luck.
     """
     # Blocks shorter than half a block (segment ends) are left out rather than
     # down-weighted: weighted binning in scikit-learn costs ~50x the fit itself.
     use = rows[np.isfinite(table.residual_w[rows]) & (table.duration_s[rows] >= 0.5 * BLOCK_S)]
     if use.size < 50:
         return None
-    trips = np.unique(table.trip_key[use])
+    trip_keys = table.trip_key[use]
+    trips = np.unique(trip_keys)
     if trips.size < 3:
         # no trip to hold out beside two to learn from: a correction that cannot be checked is
         # not used (learnt from one trip it took a two-trip vehicle from 0.3 % to 4.3 % MAPE)
         return None
-    rng = np.random.default_rng(seed)
-    held = set(rng.choice(trips, size=max(1, trips.size // 3), replace=False).tolist())
-    is_held = np.array([k in held for k in table.trip_key[use]])
-    probe = _fit_on(table, use[~is_held], seed)
-    rows_h = use[is_held]
-    y = table.residual_w[rows_h]
-    c = predict_correction(probe, table, rows_h)
+    y = table.residual_w[use]
+    c = np.zeros(use.size)
+    for train, held in GroupKFold(n_splits=min(INNER_FOLDS, trips.size)).split(use, groups=trip_keys):
+        c[held] = predict_correction(_fit_on(table, use[train], seed), table, use[held])
     # Judged on what the model is for: the held-out trips' energy, and not at
     # the cost of their power error.
-    _, trip_of = np.unique(table.trip_key[rows_h], return_inverse=True)
-    dur = table.duration_s[rows_h]
+    _, trip_of = np.unique(trip_keys, return_inverse=True)
+    dur = table.duration_s[use]
     e_none = np.bincount(trip_of, weights=y * dur)
     e_model = np.bincount(trip_of, weights=(y - c) * dur)
     energy_ok = np.sum(e_model**2) <= (1.0 - MIN_GAIN) * np.sum(e_none**2)

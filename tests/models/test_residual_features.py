@@ -62,3 +62,36 @@ def test_a_correction_learnt_from_two_trips_is_not_used():
     assert res.fit_correction(table, two, seed=0) is None
     three = np.flatnonzero(np.isin(t.trip_key, ["v0/t0", "v1/t1", "v0/t2", "v1/t3", "v0/t4", "v1/t5"]))
     assert res.fit_correction(table, three, seed=0) is not None
+
+
+def _table_with_a_standing_trip(n_moving: int = 8, moving_blocks: int = 30, standing_blocks: int = 90, seed: int = 0) -> res.BlockTable:
+    """Moving trips whose physics part is 400 W short everywhere (a correction learns it), and
+    one standing-only trip on which the physics part is 400 W over: a learner that never saw a
+    standstill carries the moving trips' +400 W to it, 800 W off instead of 400 W."""
+    rng = np.random.default_rng(seed)
+    speed, resid, keys = [], [], []
+    for k in range(n_moving):
+        speed.append(rng.uniform(5, 25, moving_blocks))
+        resid.append(400.0 + rng.normal(0, 50, moving_blocks))
+        keys += [f"v/t{k}"] * moving_blocks
+    speed.append(np.zeros(standing_blocks))
+    resid.append(-400.0 + rng.normal(0, 50, standing_blocks))
+    keys += ["v/stand"] * standing_blocks
+    x = np.concatenate(speed)[:, None]
+    return res.BlockTable(x, ("speed_mps",), np.concatenate(resid), np.full(x.shape[0], res.BLOCK_S), np.array(keys), np.arange(x.shape[0]))
+
+
+def test_the_correction_is_judged_on_every_training_trip_held_out():
+    """The check that decides whether the correction is used holds every training trip out once
+    (group k-fold by trip), not one random third. Here held-out moving trips gain 400 W, and the
+    held-out standing trip loses 400 W over three times as long a time: with every trip held out
+    the correction makes held-out energy worse (squared trip-energy error 17 -> 36 units of a
+    moving trip's) and is not used, whatever the seed. One random third missed the standing trip
+    for most seeds (the trial's case: a standing trip 0.0 % -> 11.5 % off, MAPE 0.35 -> 1.24 %)."""
+    table = _table_with_a_standing_trip()
+    rows = np.arange(table.duration_s.size)
+    for seed in range(6):
+        assert res.fit_correction(table, rows, seed=seed) is None, seed
+    # and a correction that helps every trip is still used
+    helpful = _table_with_a_standing_trip(standing_blocks=0)
+    assert res.fit_correction(helpful, np.arange(helpful.duration_s.size), seed=0) is not None
