@@ -41,7 +41,7 @@ from pipeline.models.baseline import (
     baseline_battery_power_w,
     parameters_from_vehicle_row,
 )
-from pipeline.models.identify import BOUNDS, IdentificationResult, block_index, identify_vehicle
+from pipeline.models.identify import IdentificationResult, block_index, identify_vehicle
 from pipeline.models.speed_scale import (
     apply_speed_factors,
     trip_speed_factors,
@@ -155,10 +155,14 @@ def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResu
     (scaling m, CdA and eta_drive together leaves traction power unchanged),
     so with a wrong fixed mass the efficiencies absorb the difference until
     a bound stops them, and the fit goes wrong. The vehicle is then
-    identified again with the mass free, bounded below by the table's mass,
-    and the drivetrain efficiency at ``NOMINAL_DRIVETRAIN_EFFICIENCY``, as
-    when both are blank; that fit is kept when its regen efficiency is not
-    at a bound either.
+    identified again with the mass free, within its physical bounds
+    (``BOUNDS``), and the drivetrain efficiency at
+    ``NOMINAL_DRIVETRAIN_EFFICIENCY``, as when both are blank; that fit is
+    kept when its regen efficiency is not at a bound either. A mass that
+    comes out below the table's is said to be: no curb mass exceeds the mass
+    moved, so the table's is then wrong (a trial's 16000 kg for a car: the
+    table's mass as the lower bound kept it at 16000 kg, with a note that the
+    mass had been "identified instead").
     """
     first = _identify_once(vd, s, mask, vd.free, {})
     if first is None or "mass_kg" in vd.free or "drivetrain_efficiency" not in vd.free or vd.known.get("mass_kg") is None:
@@ -168,15 +172,18 @@ def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResu
         return first
     table_mass = float(vd.known["mass_kg"])
     free = tuple("mass_kg" if n == "drivetrain_efficiency" else n for n in vd.free)
-    second = _identify_once(vd, s, mask, free, {"drivetrain_efficiency": NOMINAL_DRIVETRAIN_EFFICIENCY}, bounds={"mass_kg": (table_mass, BOUNDS["mass_kg"][1])})
+    second = _identify_once(vd, s, mask, free, {"drivetrain_efficiency": NOMINAL_DRIVETRAIN_EFFICIENCY})
     # Kept only when it explains the data with physical efficiencies; otherwise the fixed mass
     # was not what stopped them (Peugeot e-208: no altitude logged, the climb is missing).
     if second is None or any(w.startswith("regen_efficiency stopped at its bound") for w in second.warnings):
         return first
+    mass = second.parameters.mass_kg
     note = (
         f"with the table's mass {table_mass:g} kg fixed, {' and '.join(at_bound)} stopped at a bound: mass identified instead "
-        f"(table mass as its lower bound), drivetrain_efficiency taken as {NOMINAL_DRIVETRAIN_EFFICIENCY}"
+        f"({mass:.0f} kg), drivetrain_efficiency taken as {NOMINAL_DRIVETRAIN_EFFICIENCY}"
     )
+    if mass < table_mass:
+        note += f"; the identified mass is below the table's curb mass {table_mass:g} kg, which cannot exceed the mass moved: the table's mass looks wrong"
     source = {**second.parameters.source, "drivetrain_efficiency": "default"}
     return dataclasses.replace(second, parameters=dataclasses.replace(second.parameters, source=source), warnings=(note, *second.warnings))
 
@@ -578,6 +585,8 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
                 p_rmse = float(np.sqrt(sample_err_sq[m][sel].sum() / batt_time[sel].sum()))
             summary_rows.append({"model": m, "vehicle_id": vid, "n_trips": int(sel.sum()), "trip_energy_mape_pct": float(abs_err.mean()), "median_abs_error_pct": float(np.median(abs_err)), "max_abs_error_pct": float(abs_err.max()), "energy_rmse_kwh": float(np.sqrt(np.mean(e_kwh**2))), "power_rmse_w": p_rmse, "fit_id": fit_id})
 
+    out.warnings += _irreconcilable_baseline_notes(summary_rows, params, vehicles)
+
     param_rows = []
     for vid, vd in vdata.items():
         ident = idents[vid]
@@ -620,6 +629,39 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         "battery_fits": frame(batt_rows),
         "sample_predictions": sample_pred,
     }
+
+
+IRRECONCILABLE_BASELINE_MAPE_PCT = 30.0
+"""A vehicle's held-out baseline trip-energy MAPE [%] above which `fit` says its parameters
+cannot be reconciled with its data. The real data sets, whose baselines leave out heating and
+a missing altitude, stay below it (BMW i3 19.3 %, Peugeot e-208 22.3 %); a mass ten times too
+large in the table gave 464 %."""
+
+
+def _irreconcilable_baseline_notes(summary_rows: list[dict], params: dict[str, VehicleParameters], vehicles: dict) -> list[str]:
+    """A note per vehicle whose baseline is more than ``IRRECONCILABLE_BASELINE_MAPE_PCT`` off on
+    its held-out trips with battery data, naming the table values it used.
+
+    A wrong table value (a mass typed ten times too large) was accepted silently: held-out
+    MAPE 464 % and nothing on the screen.
+    """
+    notes = []
+    for r in summary_rows:
+        vid = r["vehicle_id"]
+        if r["model"] != "baseline" or vid is None or r["trip_energy_mape_pct"] <= IRRECONCILABLE_BASELINE_MAPE_PCT:
+            continue
+        p = params[vid]
+        from_table = [f"{n} {getattr(p, n):.6g}" for n in PARAMETER_NAMES if p.source.get(n) == "vehicle_table"]
+        where = (
+            f"the vehicle table is probably wrong: check the values it gave ({', '.join(from_table)}), e.g. a mass or an efficiency in the wrong unit"
+            if from_table else "every parameter was identified or a default; check the battery power's units and sign"
+        )
+        notes.append(
+            f"{vid}: the baseline cannot be reconciled with this vehicle's data: held-out trip-energy MAPE "
+            f"{r['trip_energy_mape_pct']:.0f} % over {r['n_trips']} trips (max {r['max_abs_error_pct']:.0f} %); {where}"
+            + ("" if vid in vehicles else " (the vehicle is not in the vehicle table)")
+        )
+    return notes
 
 
 def _nan_to_null(frame: pl.DataFrame) -> pl.DataFrame:

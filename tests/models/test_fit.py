@@ -173,3 +173,31 @@ def test_voc_coefficients_stored_and_soc_range_within_the_stored_soc(tmp_path):
         s = 0.5 * (lo + hi) / 100.0
         assert float(np.polyval(coeffs, s)) == pytest.approx(360.0, abs=1.0), trip
         assert stored[trip][0] <= lo <= hi <= stored[trip][1], (trip, lo, hi, stored[trip])
+
+
+def test_a_table_mass_ten_times_too_large_is_said_and_identify_all_frees_it(tmp_path):
+    """A car's mass typed as 10x its curb mass: the table-only baseline was 464 % off held out
+    (a trial's 16000 kg) with no note. `fit` now names the vehicle and the table's values; with
+    --identify all the mass identified instead may go below the table's (it was bounded below by
+    it and stayed at 18043 kg here), and the note says the table's mass looks wrong."""
+    import json
+
+    from pipeline import run
+    from pipeline.simulate import SimulationConfig, simulate_fleet
+
+    sim = simulate_fleet(tmp_path / "fleet", SimulationConfig(seed=2, n_vehicles=1, trips_per_vehicle=8, blank_vehicle_parameters=False, no_battery_share=0.0))
+    truth = json.loads((sim.truth_dir / "truth_vehicles.json").read_text())[0]
+    table = pl.read_csv(sim.out_dir / "vehicles.csv")
+    table.with_columns(pl.col("curb_mass_kg") * 10).write_csv(sim.out_dir / "vehicles.csv")
+    db = tmp_path / "f.duckdb"
+    run.ingest(sim.out_dir, db, progress=False)
+    notes = fit(db).warnings
+    wrong = f"{truth['vehicle_id']}: the baseline cannot be reconciled with this vehicle's data"
+    assert any(n.startswith(wrong) and f"mass_kg {10 * truth['curb_mass_kg']:g}" in n for n in notes), notes
+    notes = fit(db, identify="all").warnings
+    assert not any(n.startswith(wrong) for n in notes), notes
+    assert any("the table's mass looks wrong" in n for n in notes), notes
+    mass = run_query(db, "select value from vehicle_parameters where parameter = 'mass_kg'").item()
+    # battery power fixes m / eta_drive, and eta_drive is taken as 0.90: the mass moved scaled so
+    expected = truth["curb_mass_kg"] * 0.90 / truth["drivetrain_efficiency"]
+    assert mass == pytest.approx(expected, rel=0.10)
