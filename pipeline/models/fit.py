@@ -533,6 +533,12 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     regression_fit = None
     if (trip_usable & (trip_fold >= 0)).sum() >= 4:
         regression_fit = reg.fit_regression(features.filter(pl.Series(trip_usable & (trip_fold >= 0))), target[trip_usable & (trip_fold >= 0)])
+    if regression_fit is None:
+        # said, like physics_residual's missing correction: a column of NULL predictions looks like a bug
+        out.warnings.append(
+            f"regression: not fitted: {int((trip_usable & (trip_fold >= 0)).sum())} trip(s) with battery data over 0.5 km "
+            f"(4 are needed); its predictions are NULL, with heldout true (no trip was used to fit it)"
+        )
 
     for m in ("baseline", "physics_residual"):
         e_full = _trip_energy(full[m], dt_s, trip_code, n_trips)

@@ -201,3 +201,22 @@ def test_a_table_mass_ten_times_too_large_is_said_and_identify_all_frees_it(tmp_
     # battery power fixes m / eta_drive, and eta_drive is taken as 0.90: the mass moved scaled so
     expected = truth["curb_mass_kg"] * 0.90 / truth["drivetrain_efficiency"]
     assert mass == pytest.approx(expected, rel=0.10)
+
+
+def test_a_regression_not_fitted_is_said(tmp_path):
+    """With three trips with battery data the regression (4 needed) is not fitted: its
+    predictions are NULL and `fit` says so; heldout stays true, in its documented meaning
+    (the trip was not used to fit the model: none was fitted)."""
+    from pipeline import run
+
+    root = tmp_path / "fleet"
+    _small_fleet(root)
+    for f in ("trip_3.parquet", "trip_5.parquet"):  # keep t1-t3 and t5 (no battery data)
+        (root / f).unlink()
+    db = tmp_path / "f.duckdb"
+    run.ingest(root, db, progress=False)
+    notes = fit(db).warnings
+    assert any(n.startswith("regression: not fitted: 3 trip(s) with battery data") for n in notes), notes
+    n, n_pred, n_heldout = run_query(db, "select count(*), count(energy_kwh_predicted), count(*) filter (where heldout) from trip_predictions where model = 'regression'").row(0)
+    assert (n, n_pred, n_heldout) == (4, 0, 4)
+    assert "regression: not fitted" in run_query(db, "select message from fit_runs").item()
