@@ -19,11 +19,13 @@ pytestmark = pytest.mark.real_data
 
 # adapter, folder, recorded held-out MAPE of physics_residual [%], of baseline [%], recorded max abs error of physics_residual [%]
 RECORDED = [
-    ("bmw-i3-tum", "bmw_i3_tum", 2.4, 19.2, 5.0),
+    ("bmw-i3-tum", "bmw_i3_tum", 2.5, 19.2, 5.0),
     # 4.7 / 6.4 / 22.2 before the grade allowed for wandering GPS altitude; 4.3 / 4.8 / 10.1 before
-    # the speed signal was put on GPS distance (it reads 1.4-1.6 % short on every road trip)
-    ("motives-gecr", "motives_lab_gecr", 3.7, 4.5, 8.4),
-    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 19.6, 22.3, 51.8),
+    # the speed signal was put on GPS distance (it reads 1.4-1.6 % short on every road trip);
+    # 3.7 / 4.5 / 8.4 while the correction's use was decided on one random third of the training
+    # trips: held out one by one (group k-fold), it makes them worse and is not used (nor on the Peugeot, 19.6 before)
+    ("motives-gecr", "motives_lab_gecr", 4.5, 4.5, 10.1),
+    ("peugeot-e208-carscanner", "peugeot_e208_carscanner", 22.3, 22.3, 51.8),
 ]
 MARGIN_PCT = 2.0
 
