@@ -41,7 +41,7 @@ from pipeline.models.baseline import (
     baseline_battery_power_w,
     parameters_from_vehicle_row,
 )
-from pipeline.models.identify import BOUNDS, IdentificationResult, block_index, identify_vehicle
+from pipeline.models.identify import IdentificationResult, block_index, identify_vehicle
 from pipeline.models.speed_scale import (
     apply_speed_factors,
     trip_speed_factors,
@@ -155,10 +155,14 @@ def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResu
     (scaling m, CdA and eta_drive together leaves traction power unchanged),
     so with a wrong fixed mass the efficiencies absorb the difference until
     a bound stops them, and the fit goes wrong. The vehicle is then
-    identified again with the mass free, bounded below by the table's mass,
-    and the drivetrain efficiency at ``NOMINAL_DRIVETRAIN_EFFICIENCY``, as
-    when both are blank; that fit is kept when its regen efficiency is not
-    at a bound either.
+    identified again with the mass free, within its physical bounds
+    (``BOUNDS``), and the drivetrain efficiency at
+    ``NOMINAL_DRIVETRAIN_EFFICIENCY``, as when both are blank; that fit is
+    kept when its regen efficiency is not at a bound either. A mass that
+    comes out below the table's is said to be: no curb mass exceeds the mass
+    moved, so the table's is then wrong (a trial's 16000 kg for a car: the
+    table's mass as the lower bound kept it at 16000 kg, with a note that the
+    mass had been "identified instead").
     """
     first = _identify_once(vd, s, mask, vd.free, {})
     if first is None or "mass_kg" in vd.free or "drivetrain_efficiency" not in vd.free or vd.known.get("mass_kg") is None:
@@ -168,15 +172,18 @@ def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResu
         return first
     table_mass = float(vd.known["mass_kg"])
     free = tuple("mass_kg" if n == "drivetrain_efficiency" else n for n in vd.free)
-    second = _identify_once(vd, s, mask, free, {"drivetrain_efficiency": NOMINAL_DRIVETRAIN_EFFICIENCY}, bounds={"mass_kg": (table_mass, BOUNDS["mass_kg"][1])})
+    second = _identify_once(vd, s, mask, free, {"drivetrain_efficiency": NOMINAL_DRIVETRAIN_EFFICIENCY})
     # Kept only when it explains the data with physical efficiencies; otherwise the fixed mass
     # was not what stopped them (Peugeot e-208: no altitude logged, the climb is missing).
     if second is None or any(w.startswith("regen_efficiency stopped at its bound") for w in second.warnings):
         return first
+    mass = second.parameters.mass_kg
     note = (
         f"with the table's mass {table_mass:g} kg fixed, {' and '.join(at_bound)} stopped at a bound: mass identified instead "
-        f"(table mass as its lower bound), drivetrain_efficiency taken as {NOMINAL_DRIVETRAIN_EFFICIENCY}"
+        f"({mass:.0f} kg), drivetrain_efficiency taken as {NOMINAL_DRIVETRAIN_EFFICIENCY}"
     )
+    if mass < table_mass:
+        note += f"; the identified mass is below the table's curb mass {table_mass:g} kg, which cannot exceed the mass moved: the table's mass looks wrong"
     source = {**second.parameters.source, "drivetrain_efficiency": "default"}
     return dataclasses.replace(second, parameters=dataclasses.replace(second.parameters, source=source), warnings=(note, *second.warnings))
 
@@ -201,22 +208,11 @@ def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str,
     except ValueError as exc:
         log.warning("%s", exc)
         return None
-    if "auxiliary_power_w" not in free or not np.isfinite(aux_w).any() or dt_s.sum() <= 0:
-        return ident
-    # identify_vehicle took the logged HVAC power out of the battery power, so its
-    # auxiliary_power_w is only the constant remainder (electronics, pumps). The
-    # baseline's constant P_aux is the whole auxiliary load: add back the logged
-    # load's mean over the same samples (time-weighted, nulls as 0 as they were
-    # subtracted). Without this the baseline missed the mean HVAC power on every
-    # trip (BMW i3: 1.1 kW on average, 2.9 kW on TripB37).
-    mean_aux_w = float(np.sum(np.nan_to_num(aux_w) * dt_s) / np.sum(dt_s))
-    p = ident.parameters
-    total = VehicleParameters(**{**p.as_dict(), "auxiliary_power_w": p.auxiliary_power_w + mean_aux_w}, source=p.source)
-    intervals = dict(ident.intervals)
-    if "auxiliary_power_w" in intervals:
-        lo, hi = intervals["auxiliary_power_w"]
-        intervals["auxiliary_power_w"] = (lo + mean_aux_w, hi + mean_aux_w)
-    return dataclasses.replace(ident, parameters=total, intervals=intervals)
+    # identify_vehicle returns auxiliary_power_w as the baseline's whole constant load: the
+    # logged HVAC power's mean over these samples plus any constant remainder (BMW i3: without
+    # the mean the baseline missed 1.1 kW on average, 2.9 kW on TripB37), and a table value as
+    # that whole load (it used to be counted on top of the logged load: 320 W twice for a van).
+    return ident
 
 
 def _params(vd: _VehicleData, ident: IdentificationResult | None) -> VehicleParameters:
@@ -537,6 +533,12 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
     regression_fit = None
     if (trip_usable & (trip_fold >= 0)).sum() >= 4:
         regression_fit = reg.fit_regression(features.filter(pl.Series(trip_usable & (trip_fold >= 0))), target[trip_usable & (trip_fold >= 0)])
+    if regression_fit is None:
+        # said, like physics_residual's missing correction: a column of NULL predictions looks like a bug
+        out.warnings.append(
+            f"regression: not fitted: {int((trip_usable & (trip_fold >= 0)).sum())} trip(s) with battery data over 0.5 km "
+            f"(4 are needed); its predictions are NULL, with heldout true (no trip was used to fit it)"
+        )
 
     for m in ("baseline", "physics_residual"):
         e_full = _trip_energy(full[m], dt_s, trip_code, n_trips)
@@ -589,6 +591,8 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
                 p_rmse = float(np.sqrt(sample_err_sq[m][sel].sum() / batt_time[sel].sum()))
             summary_rows.append({"model": m, "vehicle_id": vid, "n_trips": int(sel.sum()), "trip_energy_mape_pct": float(abs_err.mean()), "median_abs_error_pct": float(np.median(abs_err)), "max_abs_error_pct": float(abs_err.max()), "energy_rmse_kwh": float(np.sqrt(np.mean(e_kwh**2))), "power_rmse_w": p_rmse, "fit_id": fit_id})
 
+    out.warnings += _irreconcilable_baseline_notes(summary_rows, params, vehicles)
+
     param_rows = []
     for vid, vd in vdata.items():
         ident = idents[vid]
@@ -614,9 +618,13 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         "power_baseline_w": full["baseline"], "power_physics_residual_w": full["physics_residual"], "voltage_model_v": voltage_model,
         "fit_id": np.full(samples.height, fit_id, dtype=np.int64),
     })
+    sample_pred = _nan_to_null(sample_pred)
 
     def frame(rows):
-        return pl.DataFrame(rows, infer_schema_length=None) if rows else pl.DataFrame()
+        # NaN is "not a number" to SQL, not "unknown": avg() over a NaN is NaN and count() counts
+        # it. The models' NaN (no charge current: no charge efficiency; no battery data: no
+        # modelled voltage) is stored as NULL.
+        return _nan_to_null(pl.DataFrame(rows, infer_schema_length=None)) if rows else pl.DataFrame()
 
     return {
         "vehicle_parameters": frame(param_rows),
@@ -627,6 +635,44 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         "battery_fits": frame(batt_rows),
         "sample_predictions": sample_pred,
     }
+
+
+IRRECONCILABLE_BASELINE_MAPE_PCT = 30.0
+"""A vehicle's held-out baseline trip-energy MAPE [%] above which `fit` says its parameters
+cannot be reconciled with its data. The real data sets, whose baselines leave out heating and
+a missing altitude, stay below it (BMW i3 19.3 %, Peugeot e-208 22.3 %); a mass ten times too
+large in the table gave 464 %."""
+
+
+def _irreconcilable_baseline_notes(summary_rows: list[dict], params: dict[str, VehicleParameters], vehicles: dict) -> list[str]:
+    """A note per vehicle whose baseline is more than ``IRRECONCILABLE_BASELINE_MAPE_PCT`` off on
+    its held-out trips with battery data, naming the table values it used.
+
+    A wrong table value (a mass typed ten times too large) was accepted silently: held-out
+    MAPE 464 % and nothing on the screen.
+    """
+    notes = []
+    for r in summary_rows:
+        vid = r["vehicle_id"]
+        if r["model"] != "baseline" or vid is None or r["trip_energy_mape_pct"] <= IRRECONCILABLE_BASELINE_MAPE_PCT:
+            continue
+        p = params[vid]
+        from_table = [f"{n} {getattr(p, n):.6g}" for n in PARAMETER_NAMES if p.source.get(n) == "vehicle_table"]
+        where = (
+            f"the vehicle table is probably wrong: check the values it gave ({', '.join(from_table)}), e.g. a mass or an efficiency in the wrong unit"
+            if from_table else "every parameter was identified or a default; check the battery power's units and sign"
+        )
+        notes.append(
+            f"{vid}: the baseline cannot be reconciled with this vehicle's data: held-out trip-energy MAPE "
+            f"{r['trip_energy_mape_pct']:.0f} % over {r['n_trips']} trips (max {r['max_abs_error_pct']:.0f} %); {where}"
+            + ("" if vid in vehicles else " (the vehicle is not in the vehicle table)")
+        )
+    return notes
+
+
+def _nan_to_null(frame: pl.DataFrame) -> pl.DataFrame:
+    """Every float column with NaN replaced by null (NULL in DuckDB)."""
+    return frame.with_columns(pl.col(pl.Float32, pl.Float64).fill_nan(None))
 
 
 def _battery_fits(samples: pl.DataFrame, trip_key_s: np.ndarray, has_batt: dict, fit_id: int):
@@ -650,9 +696,18 @@ def _battery_fits(samples: pl.DataFrame, trip_key_s: np.ndarray, has_batt: dict,
             rows.append({"vehicle_id": v, "trip_id": t, "warnings": f"battery model not identified: {exc}", "fit_id": fit_id})
             continue
         eff = fit.efficiency
+        # The SOC range over which Voc was fitted, within the SOC the trip stored: coulomb
+        # counting anchored to a quantised log can run past it (a trial's trip: -16.5 % with
+        # no stored SOC below 0), and Voc is not known beyond what was measured.
+        soc_lo, soc_hi = np.nanmin(soc_all[a:b]), np.nanmax(soc_all[a:b])
         rows.append({
-            "vehicle_id": v, "trip_id": t, "r0_ohm": fit.parameters.r0_ohm, "r1_ohm": fit.parameters.r1_ohm, "tau_s": fit.parameters.tau_s,
-            "voltage_rmse_v": fit.rmse_v, "voc_degree": fit.voc_degree, "soc_range_low_pct": fit.soc_range_pct[0], "soc_range_high_pct": fit.soc_range_pct[1],
+            "vehicle_id": v, "trip_id": t, "r0_ohm": fit.parameters.r0_ohm, "r1_ohm": fit.parameters.r1_ohm,
+            # tau = R1 C1 is undefined, not 0 s, without an RC branch (R1 at its bound 0; the warning says so)
+            "tau_s": fit.parameters.tau_s if fit.parameters.r1_ohm > 0.0 else None,
+            "voltage_rmse_v": fit.rmse_v, "voc_degree": fit.voc_degree,
+            # highest power first (numpy.polyval order), in the SOC fraction s = soc_pct / 100
+            "voc_coefficients_v": [float(c) for c in reversed(fit.parameters.voc_coefficients_v)],
+            "soc_range_low_pct": float(np.clip(fit.soc_range_pct[0], soc_lo, soc_hi)), "soc_range_high_pct": float(np.clip(fit.soc_range_pct[1], soc_lo, soc_hi)),
             "discharge_efficiency": eff.discharge_efficiency, "charge_efficiency": eff.charge_efficiency, "round_trip_efficiency": eff.round_trip_efficiency,
             "ohmic_loss_kwh": eff.ohmic_loss_kwh, "warnings": "; ".join(fit.warnings) or None, "fit_id": fit_id,
         })
