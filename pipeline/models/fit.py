@@ -406,6 +406,15 @@ def _fit_tables(trips, vehicles, samples, folds, identify, seed, fit_id, out: Fi
         torque_logged = bool(rows.size) and bool(np.isfinite(s["motor_torque_nm"][rows]).all())
         if torque_logged:
             warnings = [*warnings, "motor torque logged on every sample: physics_residual's physics part is the powertrain fed by the measured shaft power"]
+        folds_of_vehicle = {fold_of[k] for k in set(trip_key_s[rows].tolist()) if k in fold_of}
+        if free and len(folds_of_vehicle) == 1 and k_folds > 1:
+            # every battery trip of it is in one fold: held out, it is predicted with nothing of its
+            # own identified (a trial's single-trip van, -17.9 % held out, without a word)
+            warnings = [
+                *warnings,
+                f"its trips with battery data all fall in one fold: held out, they are predicted with {', '.join(free)} "
+                "at typical values (nothing of its own to identify them from), so their held-out error measures those values, not the identification",
+            ]
         vdata[vid] = _VehicleData(vid, rows, trip_key_s[rows], known, free, defaults, warnings, torque_logged)
         out.warnings += [f"{vid}: {w}" for w in warnings]
 

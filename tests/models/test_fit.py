@@ -220,3 +220,27 @@ def test_a_regression_not_fitted_is_said(tmp_path):
     n, n_pred, n_heldout = run_query(db, "select count(*), count(energy_kwh_predicted), count(*) filter (where heldout) from trip_predictions where model = 'regression'").row(0)
     assert (n, n_pred, n_heldout) == (4, 0, 4)
     assert "regression: not fitted" in run_query(db, "select message from fit_runs").item()
+
+
+def test_a_vehicle_whose_battery_trips_share_one_fold_is_said_to_be_held_out_at_typical_values(tmp_path):
+    """A trial's second vehicle had one trip and a blank Cr and CdA: held out, it was predicted from
+    typical values, 17.9 % off, and nothing said why."""
+    from pipeline import run
+    from tests.factory import make_trip
+
+    src = tmp_path / "logs"
+    src.mkdir()
+    for k in range(4):
+        make_trip(600, vehicle_id="v1", trip_id=f"t{k}", seed=k).write_parquet(src / f"v1_{k}.parquet")
+    make_trip(600, vehicle_id="v2", trip_id="t0", seed=9).write_parquet(src / "v2_0.parquet")
+    row = {"curb_mass_kg": 1500.0, "frontal_area_m2": 2.0, "drag_coefficient": 0.3, "rolling_resistance_coefficient": 0.01,
+           "drivetrain_efficiency": 0.9, "regen_efficiency": 0.7, "auxiliary_power_w": 300.0}  # fmt: skip
+    blank = row | {"frontal_area_m2": None, "drag_coefficient": None, "rolling_resistance_coefficient": None}
+    pl.DataFrame([{"vehicle_id": "v1", **row}, {"vehicle_id": "v2", **blank}]).write_csv(tmp_path / "vehicles.csv")
+    (src / "vehicles.csv").write_bytes((tmp_path / "vehicles.csv").read_bytes())
+    db = tmp_path / "f.duckdb"
+    run.ingest(src, db, progress=False)
+    notes = fit(db).warnings
+    one_fold = [n for n in notes if "all fall in one fold" in n]
+    assert [n.split(":")[0] for n in one_fold] == ["v2"], notes
+    assert "rolling_coefficient" in one_fold[0] or "drag_area_m2" in one_fold[0], one_fold
