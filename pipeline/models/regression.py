@@ -127,6 +127,16 @@ def fit_regression(features: pl.DataFrame, target: np.ndarray) -> RegressionFit:
             continue
         fill[name] = float(col.mean())
         usable.append(name)
+    # a feature the others already span (surface shares summing to one, trips alike in two
+    # features) leaves its coefficient undetermined, and statsmodels warned on stderr every fit
+    independent: list[str] = []
+    for name in usable:
+        x_try = _matrix(features, [*independent, name], fill, vehicles)
+        if np.linalg.matrix_rank(x_try) == x_try.shape[1]:
+            independent.append(name)
+        else:
+            dropped.append(name)
+    usable = independent
     if len(usable) > max_features:
         dropped += usable[max_features:]
         usable = usable[:max_features]

@@ -52,3 +52,17 @@ def test_trips_that_repeat_one_cycle_leave_the_vehicle_means():
     fit = fit_regression(frame, y)
     assert fit.features == ()
     assert predict_regression(fit, frame) == pytest.approx([14.5] * 4 + [18.5] * 4)
+
+
+def test_a_feature_the_others_span_is_dropped_not_left_undetermined():
+    """Idle share logged as an exact linear function of speed (trips alike in two features): the
+    OLS was rank-deficient and statsmodels printed a SingularMatrixWarning on every fit."""
+    import warnings
+
+    speed = np.array([30.0, 45.0, 50.0, 60.0, 80.0, 100.0, 35.0, 70.0, 90.0, 55.0, 65.0, 75.0, 40.0, 85.0, 95.0])
+    frame = _features(speed, [0.0] * speed.size).with_columns(idle_share_pct=50.0 - 0.4 * pl.col("mean_moving_speed_kmh"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit = fit_regression(frame, 8.0 + 0.1 * speed)
+    assert "idle_share_pct" in fit.dropped and "idle_share_pct" not in fit.features
+    assert fit.coefficients["mean_moving_speed_kmh"][0] == pytest.approx(0.1)
