@@ -1026,7 +1026,10 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
     X_all = np.hstack([gg.X for gg in current]) if current else np.zeros((nb, 0))
     findings = []
     total_abs = float(np.nansum(np.abs(np.nan_to_num(y)) * blocks.dur))
+    found_effects = {item[0].effect for item in accepted}
     for rank, (term, th, grp, gain, gain_null, pval, alternatives, before_m, after_m) in enumerate(accepted, start=1):
+        # a rival accepted later beside this finding was told apart from it after all
+        alternatives = [a for a in alternatives if a not in found_effects]
         c = c_group = coef_of[id(grp)]  # c: the term's k coefficients (a per-vehicle group's pooled); c_group: the group's own
         intervals = {}
         if term.per_trip:

@@ -18,6 +18,10 @@ class Case:
         self.sim, self.db, self.diagnosis = sim, db, diagnosis
         self.report = report_dict(diagnosis)
         self.key = json.loads((sim.truth_dir / "concealed.json").read_text())["effects"]
+        # every report: a finding is never "indistinguishable" from another finding of the same
+        # report (the matrix's air_density + rolling_temperature, seed 2, said so of both)
+        for f in self.report["findings"]:
+            assert not set(f["evidence"]["indistinguishable_from"]) & set(self.names), (f["effect"], f["evidence"]["indistinguishable_from"], self.names)
 
     @property
     def names(self) -> list[str]:
