@@ -9,7 +9,7 @@ with trip as (
     where vehicle_id = $1 and trip_id = $2
 ),
 events as (
-    select count(*) as n_cleaning_rules
+    select count(distinct e.rule) as n_cleaning_rules  -- rules, not events: a rule may record several
     from cleaning_events e
     semi join trip t on t.vehicle_id = e.vehicle_id and t.trip_id = e.trip_id and t.run_id = e.run_id
     where e.vehicle_id = $1 and e.trip_id = $2

@@ -127,6 +127,13 @@ def test_cleaning_event_markers_match_the_events_table(analysed_db, trip_keys, e
                join trips t on t.vehicle_id = e.vehicle_id and t.trip_id = e.trip_id and t.run_id = e.run_id group by 1""",
         ).rows()
     )
+    rules = dict(
+        _ref(
+            analysed_db,
+            """select e.vehicle_id || '/' || e.trip_id, count(distinct e.rule) from cleaning_events e
+               join trips t on t.vehicle_id = e.vehicle_id and t.trip_id = e.trip_id and t.run_id = e.run_id group by 1""",
+        ).rows()
+    )
     flagged = _ref(analysed_db, "select vehicle_id || '/' || trip_id as k, count(*) filter (where flag_pedal_conflict) as pedal from samples group by 1")
     pedal = dict(flagged.rows())
     checked_pedal = 0
@@ -134,7 +141,8 @@ def test_cleaning_event_markers_match_the_events_table(analysed_db, trip_keys, e
         _, summary, _, _, series, events = every_trip[key]
         markers = [t for t in series.data if t.legendgroup == figures.EVENT_TRACE_GROUP]
         assert len(markers) == len(events) == counts.get(key, 0), key
-        assert dict((r["quantity"], r["value"]) for r in summary)["cleaning rules applied"] == str(counts.get(key, 0))
+        # (as trip_overview.n_cleaning_rules: distinct rules; a rule may record several events)
+        assert dict((r["quantity"], r["value"]) for r in summary)["cleaning rules applied"] == str(rules.get(key, 0))
         assert all(key in t.hovertemplate and t.name in t.hovertemplate for t in markers)
         for t in markers:
             if t.name == "pedal_overlap":  # marked at exactly the samples the rule flagged
