@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import re
 import sys
 from pathlib import Path
@@ -109,45 +108,8 @@ def _matching_source(folder: Path, source: str) -> str | None:
     return None
 
 
-def _database_problem(db: Path) -> str | None:
-    """What makes ``db`` unusable as an evpipe database, in one line naming it, or None if it is one.
-
-    fit, diagnose and sql call this before any work: DuckDB's own errors for a
-    directory, an empty or foreign file or a database of another program came
-    out as tracebacks or as "the stored results are those of the last run".
-    """
-    import duckdb
-
-    from pipeline.store.db import _held_elsewhere
-
-    ingest_hint = f"run `evpipe ingest SOURCE --db {db}`"
-    if not db.exists():
-        return f"{db}: no such database ({ingest_hint} first)"
-    if db.is_dir():
-        return f"{db}: is a directory, not a DuckDB database file"
-    if not os.access(db, os.R_OK):
-        return f"{db}: cannot be read by this user (permission denied)"
-    if db.stat().st_size == 0:
-        return f"{db}: an empty file (0 bytes), not a DuckDB database; {ingest_hint} to create one"
-    con = duckdb.connect(":memory:")
-    try:
-        try:
-            con.execute(f"attach '{str(db.resolve()).replace(chr(39), chr(39) * 2)}' as probe (read_only)")
-        except duckdb.Error as exc:
-            if isinstance(exc, duckdb.IOException) and _held_elsewhere(db, exc) is not None:
-                return None  # another program holds it: the command reports that (exit 75) as before
-            if "not a valid DuckDB database file" in str(exc):
-                return f"{db}: not a DuckDB database"
-            return f"{db}: cannot be opened as a DuckDB database: {str(exc).splitlines()[0]}"
-        tables = con.execute("select table_name from information_schema.tables where table_catalog = 'probe' and table_name = 'trips'").fetchall()
-    finally:
-        con.close()
-    if not tables:
-        return f"{db}: a DuckDB database but not an evpipe one: no table trips; {ingest_hint}"
-    return None
-
-
 def _cmd_sql(args) -> int:
+    from pipeline.store.db import database_problem
     from pipeline.store.query import format_result, run_query, table_notice
 
     if args.max_rows < 0:
@@ -162,7 +124,7 @@ def _cmd_sql(args) -> int:
             return 1
     else:
         query = args.query if args.query != "-" else sys.stdin.read()
-    problem = _database_problem(Path(args.db))
+    problem = database_problem(Path(args.db))
     if problem:
         print(f"evpipe sql: {problem}", file=sys.stderr)
         return 1
@@ -236,10 +198,10 @@ def _environment_failure(command: str, exc: Exception, db: Path) -> int:
 
 def _cmd_fit(args) -> int:
     from pipeline.models.fit import fit
-    from pipeline.store.db import DatabaseLocked
+    from pipeline.store.db import DatabaseLocked, database_problem
     from pipeline.store.query import format_result
 
-    problem = _database_problem(Path(args.db))
+    problem = database_problem(Path(args.db))
     if problem:
         print(f"evpipe fit: {problem}", file=sys.stderr)
         return 1
@@ -298,10 +260,10 @@ def _cmd_diagnose(args) -> int:
 
     from pipeline.diagnose.report import DiagnosisStale, markdown_summary, report_dict, store_report
     from pipeline.diagnose.run import diagnose
-    from pipeline.store.db import DatabaseLocked
+    from pipeline.store.db import DatabaseLocked, database_problem
 
     db = Path(args.db)
-    problem = _database_problem(db)
+    problem = database_problem(db)
     if problem:
         print(f"evpipe diagnose: {problem}", file=sys.stderr)
         return 1

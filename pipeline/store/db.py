@@ -211,13 +211,9 @@ def publish(db_path: Path) -> Iterator[duckdb.DuckDBPyConnection]:
             shutil.copyfile(db_path, tmp)
         else:
             _new_database(tmp)
-    except BaseException:
-        _remove_temporary(tmp)  # a copy the disk refused half-way stayed beside the database
-        raise
-    try:
         con = duckdb.connect(str(tmp))
     except BaseException:
-        _remove_temporary(tmp)
+        _remove_temporary(tmp)  # a copy the disk refused half-way stayed beside the database
         raise
     ok = False
     try:
@@ -268,6 +264,40 @@ def keep_access(live: Path, new: Path) -> None:
             break
         except PermissionError:
             continue
+
+
+def database_problem(db: Path) -> str | None:
+    """What makes ``db`` unusable as an evpipe database, in one line naming it, or None if it is one.
+
+    `evpipe fit`, `diagnose` and `sql` call this before any work: DuckDB's own errors for a
+    directory, an empty or foreign file or a database of another program came
+    out as tracebacks or as "the stored results are those of the last run".
+    """
+    ingest_hint = f"run `evpipe ingest SOURCE --db {db}`"
+    if not db.exists():
+        return f"{db}: no such database ({ingest_hint} first)"
+    if db.is_dir():
+        return f"{db}: is a directory, not a DuckDB database file"
+    if not os.access(db, os.R_OK):
+        return f"{db}: cannot be read by this user (permission denied)"
+    if db.stat().st_size == 0:
+        return f"{db}: an empty file (0 bytes), not a DuckDB database; {ingest_hint} to create one"
+    con = duckdb.connect(":memory:")
+    try:
+        try:
+            con.execute(f"attach '{str(db.resolve()).replace(chr(39), chr(39) * 2)}' as probe (read_only)")
+        except duckdb.Error as exc:
+            if isinstance(exc, duckdb.IOException) and _held_elsewhere(db, exc) is not None:
+                return None  # another program holds it: the command reports that (exit 75) as before
+            if "not a valid DuckDB database file" in str(exc):
+                return f"{db}: not a DuckDB database"
+            return f"{db}: cannot be opened as a DuckDB database: {str(exc).splitlines()[0]}"
+        tables = con.execute("select table_name from information_schema.tables where table_catalog = 'probe' and table_name = 'trips'").fetchall()
+    finally:
+        con.close()
+    if not tables:
+        return f"{db}: a DuckDB database but not an evpipe one: no table trips; {ingest_hint}"
+    return None
 
 
 def connect_readonly(
