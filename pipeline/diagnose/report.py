@@ -168,7 +168,7 @@ def markdown_summary(d) -> str:
                 "", *near_miss_lines(),
             ]
     if untestable:
-        lines += ["", "## Not testable with these data", "", *(f"- {u[0].upper() + u[1:]}." if not u.startswith("`") else f"- {u}." for u in untestable)]
+        lines += ["", "## Not testable with these data", "", *(f"- {u}." for u in untestable)]
     top = d.locations.filter(pl.col("dimension") == "phase").sort("share_before_pct", descending=True)
     if top.height:
         lines += [

@@ -795,20 +795,14 @@ def diagnose(db_path: Path, folds: int = FOLDS, seed: int = 0, dataset: str | No
         if not eligible:
             break
         term, th, grp, after, gain, gain_null, pval = eligible[0]
-        alternatives = [
-            r[0].effect for r in eligible[1:]
-            if frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain
-            and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")  # told apart where the vehicle stands
-        ]
+        alternatives = [r[0].effect for r in eligible[1:] if _rival(term, gain, r, standstill_evidence)]
         # A confusable rival that explains as much and beats its null as clearly, but fails only
         # on consistency over trips, is not told apart either: a trial's one-van heater fleet (8
         # trips, 3 cold) named rolling_temperature at a permutation p of 0.02 over the 5 trips it
         # acts on, while the heater gained 12.6 % (null -13.1 %) against its 10.0 % at p 0.09.
         alternatives += [
             r[0].effect for r in results
-            if r[0] is not term and not r[0].per_trip and r[0].effect not in alternatives and r not in eligible
-            and frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain and r[4] - max(r[5], 0.0) > sel.MIN_MARGIN_PCT
-            and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")
+            if r not in eligible and not r[0].per_trip and r[4] - max(r[5], 0.0) > sel.MIN_MARGIN_PCT and _rival(term, gain, r, standstill_evidence)
         ]
         apply_moved(moved_for.get(term.effect, []))
         current = [*current, grp]
@@ -1376,6 +1370,14 @@ def _untestable(st: State, battery: np.ndarray) -> list[str]:
     return out
 
 
+def _rival(term, gain: float, r, standstill_evidence: dict) -> bool:
+    """Candidate result ``r`` is confusable with the finding ``term`` and explains almost as much (``gain``)."""
+    return (
+        frozenset({term.effect, r[0].effect}) in CONFUSABLE and r[4] > 0.85 * gain
+        and not (term.effect in standstill_evidence and r[0].effect == "auxiliary_load")  # told apart where the vehicle stands
+    )
+
+
 def _beat_the_stored_baseline(current: list, sc_final, accepted: list, dropped: list, blocks, n_trips: int, metrics) -> tuple[list, object, bool]:
     """The findings must improve on the baseline as stored, not only on the base model.
 
@@ -1388,14 +1390,14 @@ def _beat_the_stored_baseline(current: list, sc_final, accepted: list, dropped: 
     established, each said as a near miss. Mutates ``accepted`` and ``dropped``;
     the flag says whether the re-fit stays.
     """
-    scheme = _scheme(current)
+    scheme = _scheme(current)  # (the base groups are never per trip: the same without them)
     sc_empty = sel.score([], blocks, scheme, n_trips)
     gain = sel.gain_pct(sc_empty, sc_final)
     if gain > sel.MIN_MARGIN_PCT:
         return current, sc_final, True
     no_base = [gg for gg in current if not gg.name.startswith("base:")]
-    sc_no_base = sel.score(no_base, blocks, _scheme(no_base), n_trips)
-    gain_no_base = sel.gain_pct(sel.score([], blocks, _scheme(no_base), n_trips), sc_no_base)
+    sc_no_base = sel.score(no_base, blocks, scheme, n_trips)
+    gain_no_base = sel.gain_pct(sc_empty, sc_no_base)
     log.info("findings beside the re-fitted identified parameters: held-out gain over the stored baseline %.2f %%; without the re-fit %.2f %%", gain, gain_no_base)
     if gain_no_base > sel.MIN_MARGIN_PCT:
         return no_base, sc_no_base, False
