@@ -188,7 +188,7 @@ def _identify(vd: _VehicleData, s: dict, mask: np.ndarray) -> IdentificationResu
     return dataclasses.replace(second, parameters=dataclasses.replace(second.parameters, source=source), warnings=(note, *second.warnings))
 
 
-def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str, ...], fixed: dict, bounds: dict | None = None) -> IdentificationResult | None:
+def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str, ...], fixed: dict) -> IdentificationResult | None:
     known = {**vd.known, **vd.defaults, **fixed}
     if free:
         known = {**known, **dict.fromkeys(free)}
@@ -203,7 +203,7 @@ def _identify_once(vd: _VehicleData, s: dict, mask: np.ndarray, free: tuple[str,
         ident = identify_vehicle(
             vd.vehicle_id, s["speed_mps"][rows], s["grade_pct"][rows], s["altitude_smooth_m"][rows],
             s["battery_power_w"][rows], dt_s, blocks, known, int(trip_idx.max()) + 1, free=free,
-            logged_aux_w=aux_w, bounds=bounds,
+            logged_aux_w=aux_w,
         )
     except ValueError as exc:
         log.warning("%s", exc)

@@ -194,7 +194,7 @@ def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistG
     if use.size < 50:
         return None
     trip_keys = table.trip_key[use]
-    trips = np.unique(trip_keys)
+    trips, trip_of = np.unique(trip_keys, return_inverse=True)
     if trips.size < 3:
         # no trip to hold out beside two to learn from: a correction that cannot be checked is
         # not used (learnt from one trip it took a two-trip vehicle from 0.3 % to 4.3 % MAPE)
@@ -205,7 +205,6 @@ def _fit_correction(table: BlockTable, rows: np.ndarray, seed: int = 0) -> HistG
         c[held] = predict_correction(_fit_on(table, use[train], seed), table, use[held])
     # Judged on what the model is for: the held-out trips' energy, and not at
     # the cost of their power error.
-    _, trip_of = np.unique(trip_keys, return_inverse=True)
     dur = table.duration_s[use]
     e_none = np.bincount(trip_of, weights=y * dur)
     e_model = np.bincount(trip_of, weights=(y - c) * dur)
